@@ -1,0 +1,3 @@
+"""MAVLink mission transfer (upload, download, clear, verify) and a loopback autopilot."""
+
+__all__: list[str] = []

@@ -1,0 +1,56 @@
+"""Errors raised by `missions`.
+
+Tree::
+
+    MissionError
+    ├── MissionFileError(ValueError)     a file is malformed: names file and line or JSON pointer
+    ├── MissionValueError(ValueError)    a value is out of range (coordinates, NaN altitude, ...)
+    └── GeoReferenceError(ValueError)    bad origin / rotation / resolution
+"""
+
+from __future__ import annotations
+
+__all__ = ["GeoReferenceError", "MissionError", "MissionFileError", "MissionValueError"]
+
+
+class MissionError(Exception):
+    """Root of every error `missions` raises."""
+
+
+class MissionFileError(MissionError, ValueError):
+    """A mission file is malformed.
+
+    Attributes
+    ----------
+    path : str or None
+    line : int or None
+        1-based line (text formats).
+    pointer : str or None
+        JSON pointer (``/mission/items/3/params``) for JSON formats.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        line: int | None = None,
+        pointer: str | None = None,
+    ) -> None:
+        self.path = path
+        self.line = line
+        self.pointer = pointer
+        where = path or "<mission>"
+        if line is not None:
+            where += f":{line}"
+        if pointer is not None:
+            where += f" at {pointer}"
+        super().__init__(f"{where}: {message}")
+
+
+class MissionValueError(MissionError, ValueError):
+    """A mission value is out of range or not a number."""
+
+
+class GeoReferenceError(MissionError, ValueError):
+    """A geo-reference is invalid (latitude out of range, non-positive resolution, ...)."""

@@ -1,0 +1,1 @@
+"""Mission file formats: QGC .plan, QGC WPL 110 .waypoints, GeoJSON."""

@@ -1,0 +1,111 @@
+"""Occupancy grids and drone dimensions: the values every other module works on.
+
+Cells are addressed ``(x, y)`` = (column, row) with row 0 at the top (north) edge, as
+MovingAI files do; arrays are indexed ``[y, x]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.errors import DroneSpecError
+
+__all__ = ["DroneSpec", "OccupancyGrid"]
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.ascontiguousarray(array)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, kw_only=True)
+class OccupancyGrid:
+    """A 2-D occupancy grid.
+
+    Parameters
+    ----------
+    blocked : ndarray of bool, shape (height, width)
+        ``blocked[y, x]`` is True where cell ``(x, y)`` is an obstacle. Stored read-only.
+    resolution_m : float
+        Side of one square cell in metres.
+    source : str or None
+        The file it was loaded from, for error messages.
+    origin_m : tuple[float, float]
+        Position of the outer corner of the bottom-left cell in the map's own frame
+        (ROS ``origin``), informational.
+    """
+
+    blocked: np.ndarray
+    resolution_m: float = 1.0
+    source: str | None = None
+    origin_m: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        blocked = np.asarray(self.blocked)
+        if blocked.ndim != 2 or blocked.shape[0] < 1 or blocked.shape[1] < 1:
+            raise ValueError(f"blocked must be a non-empty 2-D array, got shape {blocked.shape}")
+        if not (math.isfinite(self.resolution_m) and self.resolution_m > 0):
+            raise ValueError(f"resolution_m must be a positive number, got {self.resolution_m!r}")
+        object.__setattr__(self, "blocked", _readonly(blocked.astype(bool, copy=False)))
+
+    @property
+    def height(self) -> int:
+        """Number of rows."""
+        return int(self.blocked.shape[0])
+
+    @property
+    def width(self) -> int:
+        """Number of columns."""
+        return int(self.blocked.shape[1])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(height, width)``, the array shape."""
+        return (self.height, self.width)
+
+    def contains(self, cell: tuple[int, int]) -> bool:
+        """Whether cell ``(x, y)`` lies on the map."""
+        x, y = cell
+        return 0 <= x < self.width and 0 <= y < self.height
+
+
+@dataclass(frozen=True, kw_only=True)
+class DroneSpec:
+    """The drone's size as the planner sees it.
+
+    Parameters
+    ----------
+    radius_m : float
+        Physical radius r, propellers included (>= 0).
+    safety_margin_m : float
+        Extra clearance m wanted beyond the body (>= 0).
+    """
+
+    radius_m: float
+    safety_margin_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("radius_m", "safety_margin_m"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise DroneSpecError(f"{name} must be a finite number >= 0, got {value!r}")
+
+    @property
+    def inflation_m(self) -> float:
+        """Full inflation distance D = r + m."""
+        return float(self.radius_m + self.safety_margin_m)
+
+    @property
+    def min_coefficient(self) -> float:
+        """Smallest allowed inflation coefficient, r / D (1 when D is 0)."""
+        d = self.inflation_m
+        return 1.0 if d == 0 else float(self.radius_m / d)
+
+    @property
+    def diameter_m(self) -> float:
+        """Body diameter 2r."""
+        return 2.0 * float(self.radius_m)
