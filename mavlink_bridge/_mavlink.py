@@ -1,0 +1,79 @@
+"""The one place that imports pymavlink, chooses MAVLink 2, and converts mission items.
+
+pymavlink reads ``MAVLINK20`` when it is first imported, so every module of ours that needs
+pymavlink imports it from here.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil  # noqa: E402  (must follow the environment choice above)
+
+from missions.items import MissionItem  # noqa: E402
+
+mavlink = mavutil.mavlink
+
+__all__ = ["item_from_message", "item_to_message", "mavlink", "mavutil"]
+
+if mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # pragma: no cover - guards a mis-ordered import
+    raise ImportError(
+        "pymavlink was imported before mavlink_bridge chose MAVLink 2; "
+        "set MAVLINK20=1 in the environment or import mavlink_bridge first"
+    )
+
+
+def item_to_message(
+    item: MissionItem, *, target_system: int, target_component: int
+) -> mavlink.MAVLink_mission_item_int_message:
+    """``MISSION_ITEM_INT`` for `item`, addressed to the given target."""
+    return mavlink.MAVLink_mission_item_int_message(
+        target_system,
+        target_component,
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
+        item.mission_type,
+    )
+
+
+def item_from_message(message) -> MissionItem:
+    """A `MissionItem` from a received ``MISSION_ITEM_INT`` or deprecated ``MISSION_ITEM``.
+
+    ``MISSION_ITEM`` carries float degrees; they become degE7 with ``round()``.
+    """
+    name = message.get_type()
+    if name == "MISSION_ITEM_INT":
+        x, y = int(message.x), int(message.y)
+    elif name == "MISSION_ITEM":
+        x = round(message.x * 1e7) if math.isfinite(message.x) else 0
+        y = round(message.y * 1e7) if math.isfinite(message.y) else 0
+    else:
+        raise ValueError(f"not a mission item message: {name}")
+    return MissionItem(
+        seq=int(message.seq),
+        frame=int(message.frame),
+        command=int(message.command),
+        current=int(message.current),
+        autocontinue=int(message.autocontinue),
+        param1=float(message.param1),
+        param2=float(message.param2),
+        param3=float(message.param3),
+        param4=float(message.param4),
+        x=x,
+        y=y,
+        z=float(message.z) if math.isfinite(message.z) else 0.0,
+        mission_type=int(getattr(message, "mission_type", 0)),
+    )
