@@ -11,9 +11,9 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink import mavutil  # noqa: E402  (must follow the environment choice above)
+from pymavlink import mavutil  # must follow the environment choice above
 
-from missions.items import MissionItem  # noqa: E402
+from missions.items import MissionItem
 
 mavlink = mavutil.mavlink
 

@@ -66,7 +66,7 @@ _RANGES = {
 }
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class MissionItem:
     """One ``MISSION_ITEM_INT``, field for field.
 
@@ -111,6 +111,22 @@ class MissionItem:
     def params(self) -> tuple[float, float, float, float]:
         """``(param1, param2, param3, param4)``."""
         return (self.param1, self.param2, self.param3, self.param4)
+
+    def _key(self) -> tuple:
+        # NaN params are meaningful ("keep yaw") and must compare equal to themselves, so a
+        # round trip through a file or a vehicle gives an equal item.
+        return tuple(
+            "nan" if isinstance(v, float) and math.isnan(v) else v
+            for v in (getattr(self, f.name) for f in fields(self))
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, MissionItem):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     def as_dict(self) -> dict:
         """Field name -> value, in ``MISSION_ITEM_INT`` order."""

@@ -52,3 +52,10 @@ def test_for_firmware_adds_and_drops_ardupilot_home_placeholder():
     assert ardupilot.for_firmware("px4") == px4
     with pytest.raises(MissionValueError):
         Mission(items=(MissionItem(seq=1, frame=3, command=16),))
+
+
+def test_mission_items_with_nan_params_compare_equal():
+    a = MissionItem(seq=0, frame=3, command=16, param4=float("nan"))
+    b = MissionItem(seq=0, frame=3, command=16, param4=float("nan"))
+    assert a == b and hash(a) == hash(b)
+    assert a != MissionItem(seq=0, frame=3, command=16, param4=0.0)
