@@ -4,13 +4,20 @@ Tree::
 
     MissionError
     ├── MissionFileError(ValueError)     a file is malformed: names file and line or JSON pointer
+    │   └── ScenarioError                a scenario YAML is malformed: names file, line and key path
     ├── MissionValueError(ValueError)    a value is out of range (coordinates, NaN altitude, ...)
     └── GeoReferenceError(ValueError)    bad origin / rotation / resolution
 """
 
 from __future__ import annotations
 
-__all__ = ["GeoReferenceError", "MissionError", "MissionFileError", "MissionValueError"]
+__all__ = [
+    "GeoReferenceError",
+    "MissionError",
+    "MissionFileError",
+    "MissionValueError",
+    "ScenarioError",
+]
 
 
 class MissionError(Exception):
@@ -46,6 +53,27 @@ class MissionFileError(MissionError, ValueError):
         if pointer is not None:
             where += f" at {pointer}"
         super().__init__(f"{where}: {message}")
+
+
+class ScenarioError(MissionFileError):
+    """A scenario file is malformed or names something that does not exist.
+
+    Attributes
+    ----------
+    key : str or None
+        Dotted key path at fault (``drone.radius_m``, ``goals[1]``), when known.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        line: int | None = None,
+        key: str | None = None,
+    ) -> None:
+        self.key = key
+        super().__init__(f"{key}: {message}" if key else message, path=path, line=line)
 
 
 class MissionValueError(MissionError, ValueError):
