@@ -100,7 +100,8 @@ class LinkSettings:
     @property
     def has_faults(self) -> bool:
         """Whether any fault (loss, duplication, reordering, corruption, latency) is asked for."""
-        return any(v > 0 for v in (self.loss, self.dup, self.reorder, self.corrupt, self.latency_ms))
+        faults = (self.loss, self.dup, self.reorder, self.corrupt, self.latency_ms)
+        return any(v > 0 for v in faults)
 
 
 @dataclass(frozen=True, kw_only=True)

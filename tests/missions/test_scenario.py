@@ -214,5 +214,14 @@ def test_resolve_scenario_by_name_path_and_default(tmp_path, monkeypatch):
     assert resolve_scenario(own) == own
     monkeypatch.chdir(tmp_path)  # the lookup must not depend on the working directory
     assert resolve_scenario("warehouse.yaml").is_file()
-    with pytest.raises(ScenarioError, match="bundled scenarios: .*warehouse"):
+    with pytest.raises(ScenarioError, match=r"bundled scenarios: .*warehouse"):
         resolve_scenario("no_such_scenario")
+
+
+def test_parse_text_without_a_file_resolves_against_base_dir(scenario_dir):
+    s = parse_scenario(MINIMAL, base_dir=scenario_dir)
+    assert s.source is None and s.name == "scenario"
+    assert s.map_path == (scenario_dir / "m.map").resolve()
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(MINIMAL + "hold_s: -1\n", base_dir=scenario_dir)
+    assert info.value.path is None and info.value.line == 4
