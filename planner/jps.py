@@ -1,0 +1,183 @@
+"""Jump Point Search on an 8-connected grid: octile costs, no corner cutting, optimal.
+
+`JumpPointSearch` is built once per traversability mask and answers many queries; its
+search state (g, parents, heap) is allocated once and reused, with a generation stamp so
+nothing is cleared between queries. The compiled kernel and its direction tables live in
+`planner._jps_kernel`.
+
+Cells are ``(x, y)`` = (column, row); the mask is indexed ``[y, x]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner._jps_kernel import jps_kernel
+from planner.errors import EndpointError, MapTooLargeError
+
+__all__ = ["JumpPointSearch", "SearchResult", "jps_search"]
+
+# Node ids and heap slots are int32 in the state arrays.
+_MAX_NODES = 2**31 - 1
+_MAX_GENERATION = 2**31 - 2
+
+
+@dataclass(frozen=True, kw_only=True)
+class SearchResult:
+    """An optimal grid path.
+
+    Attributes
+    ----------
+    cells : ndarray of int64, shape (N, 2)
+        Every cell ``(x, y)`` from start to goal inclusive; consecutive cells are
+        8-neighbours and no diagonal step cuts a corner. Read-only.
+    jump_points : ndarray of int64, shape (M, 2)
+        The jump points on the route, start and goal included (for A*, the turning points
+        of `cells`). Read-only.
+    length_cells : float
+        Octile length of `cells` (straight step 1, diagonal step sqrt 2).
+    expansions : int
+        Nodes taken off the open list and expanded.
+    """
+
+    cells: np.ndarray
+    jump_points: np.ndarray
+    length_cells: float
+    expansions: int
+
+
+def _result(expansions: int, length: float, jump_points: np.ndarray, cells: np.ndarray):
+    cells.flags.writeable = False
+    jump_points.flags.writeable = False
+    return SearchResult(
+        cells=cells, jump_points=jump_points, length_cells=length, expansions=expansions
+    )
+
+
+class JumpPointSearch:
+    """Reusable JPS engine for one traversability mask.
+
+    Parameters
+    ----------
+    traversable : ndarray of bool, shape (height, width)
+        ``traversable[y, x]`` is True where the drone's centre may be. Copied (padded), so
+        later changes to the array do not affect this engine.
+
+    Notes
+    -----
+    Not thread-safe: one engine runs one query at a time (its state arrays are shared).
+    Build one engine per thread. Memory is about 21 bytes per cell, allocated lazily by the
+    OS: only cells a query touches are paged in.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> free = np.ones((3, 4), dtype=bool)
+    >>> free[1, 1:3] = False
+    >>> r = JumpPointSearch(free).search((0, 1), (3, 1))
+    >>> r.cells.tolist(), r.length_cells  # no corner cutting: round the wall square
+    ([[0, 1], [0, 2], [1, 2], [2, 2], [3, 2], [3, 1]], 5.0)
+    """
+
+    def __init__(self, traversable: np.ndarray) -> None:
+        mask = np.asarray(traversable)
+        if mask.ndim != 2 or mask.shape[0] < 1 or mask.shape[1] < 1:
+            raise ValueError(f"traversable must be a non-empty 2-D array, got {mask.shape}")
+        if mask.dtype != np.bool_:
+            raise ValueError(f"traversable must be a bool array, got dtype {mask.dtype}")
+        height, width = mask.shape
+        stride = width + 2
+        nodes = (height + 2) * stride
+        if nodes > _MAX_NODES:
+            raise MapTooLargeError(path=None, cells=height * width, limit=_MAX_NODES)
+        free = np.zeros((height + 2, stride), dtype=np.uint8)
+        free[1:-1, 1:-1] = mask
+        self._free = free.ravel()
+        self._free.flags.writeable = False
+        self._width = width
+        self._height = height
+        self._stride = stride
+        # Lazily-touched state (np.zeros/np.empty of this size map fresh zero pages).
+        self._stamp = np.zeros(nodes, dtype=np.int32)
+        self._pos = np.empty(nodes, dtype=np.int32)
+        self._parent = np.empty(nodes, dtype=np.int32)
+        self._arrived = np.empty(nodes, dtype=np.uint8)
+        self._g = np.empty(nodes, dtype=np.float64)
+        self._heap_node = np.empty(nodes, dtype=np.int32)
+        self._heap_key = np.empty((nodes, 2), dtype=np.float64)
+        self._gen = 0
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(height, width)`` of the mask."""
+        return (self._height, self._width)
+
+    def search(self, start: tuple[int, int], goal: tuple[int, int]) -> SearchResult | None:
+        """Shortest path from `start` to `goal`, or None when the goal is unreachable.
+
+        Parameters
+        ----------
+        start, goal : tuple[int, int]
+            Cells ``(x, y)`` on traversable cells (the caller validates; an endpoint off
+            the map or blocked raises rather than corrupting memory).
+
+        Returns
+        -------
+        SearchResult or None
+            ``start == goal`` gives a one-cell path of length 0.
+
+        Raises
+        ------
+        EndpointError
+            An endpoint outside the map or not traversable.
+        """
+        sx, sy = start
+        gx, gy = goal
+        w = self._width
+        h = self._height
+        s = (sy + 1) * self._stride + sx + 1
+        t = (gy + 1) * self._stride + gx + 1
+        free = self._free
+        # One combined cheap test; the detailed one runs only on failure.
+        if not (0 <= sx < w and 0 <= sy < h and 0 <= gx < w and 0 <= gy < h) or not (
+            free[s] and free[t]
+        ):
+            self._reject(start, goal)
+        self._gen += 1
+        if self._gen > _MAX_GENERATION:
+            self._stamp.fill(0)
+            self._gen = 1
+        expansions, length, jump_points, cells = jps_kernel(
+            free,
+            self._stride,
+            s,
+            t,
+            self._gen,
+            self._stamp,
+            self._pos,
+            self._parent,
+            self._arrived,
+            self._g,
+            self._heap_node,
+            self._heap_key,
+        )
+        if length < 0:
+            return None
+        return _result(expansions, length, jump_points, cells)
+
+    def _reject(self, start: tuple[int, int], goal: tuple[int, int]) -> None:
+        for which, (x, y) in (("start", start), ("goal", goal)):
+            cell = (int(x), int(y))
+            if not (0 <= x < self._width and 0 <= y < self._height):
+                raise EndpointError(which=which, cell=cell, reason="outside")
+            if not self._free[(y + 1) * self._stride + x + 1]:
+                raise EndpointError(which=which, cell=cell, reason="blocked")
+
+
+def jps_search(
+    traversable: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+) -> SearchResult | None:
+    """One-off JPS query; see `JumpPointSearch.search`. Build the engine yourself for many."""
+    return JumpPointSearch(traversable).search(start, goal)
