@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
 from missions.items import MissionItem, MissionType
@@ -93,11 +93,14 @@ class MissionStore:
     Thread-safe: each call takes a lock and returns immutable values.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, *, marks_current: bool = True) -> None:
         self._lock = threading.RLock()
+        # What a download returns, per type. Mission items carry ``current = 1`` on the current
+        # item when `marks_current` (PX4 does; ArduPilot only while a mission runs).
         self._items: dict[int, tuple[MissionItem, ...]] = {int(t): () for t in _STORED_TYPES}
         self._versions: dict[int, int] = {int(t): 0 for t in _STORED_TYPES}
         self._current = 0
+        self._marks_current = marks_current
 
     @staticmethod
     def _check_type(mission_type: int) -> int:
@@ -138,7 +141,18 @@ class MissionStore:
             if not 0 <= seq < len(self._items[MissionType.MISSION]):
                 return False
             self._current = seq
+            self._flag_current()
             return True
+
+    def _flag_current(self) -> None:
+        # Caller holds the lock. Rebuilds the mission tuple only when a flag changes.
+        if not self._marks_current:
+            return
+        items = self._items[MissionType.MISSION]
+        if any(item.current != (item.seq == self._current) for item in items):
+            self._items[MissionType.MISSION] = tuple(
+                replace(item, current=int(item.seq == self._current)) for item in items
+            )
 
 
 @runtime_checkable
