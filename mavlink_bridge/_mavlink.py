@@ -52,14 +52,18 @@ def item_to_message(
 def item_from_message(message) -> MissionItem:
     """A `MissionItem` from a received ``MISSION_ITEM_INT`` or deprecated ``MISSION_ITEM``.
 
-    ``MISSION_ITEM`` carries float degrees; they become degE7 with ``round()``.
+    ``MISSION_ITEM`` carries float degrees; they become degE7 with ``round()`` (frame
+    MISSION items keep their plain x / y).
     """
     name = message.get_type()
     if name == "MISSION_ITEM_INT":
         x, y = int(message.x), int(message.y)
     elif name == "MISSION_ITEM":
-        x = round(message.x * 1e7) if math.isfinite(message.x) else 0
-        y = round(message.y * 1e7) if math.isfinite(message.y) else 0
+        # Only global frames carry degrees (-> degE7); MAV_FRAME_MISSION items carry plain
+        # numbers in x / y, which MISSION_ITEM_INT sends unscaled.
+        scale = 1.0 if int(message.frame) == 2 else 1e7
+        x = round(message.x * scale) if math.isfinite(message.x) else 0
+        y = round(message.y * scale) if math.isfinite(message.y) else 0
     else:
         raise ValueError(f"not a mission item message: {name}")
     return MissionItem(
