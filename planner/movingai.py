@@ -207,6 +207,9 @@ def read_movingai_map(
 def _parse_grid(body: bytes, height: int, width: int, path: str) -> np.ndarray:
     """Vectorised parse of the grid rows: returns ``blocked`` of shape (height, width)."""
     data = np.frombuffer(body, dtype=np.uint8)
+    first_line = _HEADER_LINES + 1
+    if data.size == 0:
+        raise MapFormatError(f"no map rows, expected {height}", path=path, line=first_line)
     # Line ends: "\n" splits rows; a "\r" directly before it belongs to the line end.
     newlines = np.flatnonzero(data == 10)
     starts = np.concatenate(([0], newlines + 1))
@@ -218,7 +221,6 @@ def _parse_grid(body: bytes, height: int, width: int, path: str) -> np.ndarray:
     nonblank = np.flatnonzero(lengths > 0)
     last = int(nonblank[-1]) + 1 if nonblank.size else 0
     rows = last
-    first_line = _HEADER_LINES + 1
     if rows < height:
         # Short rows are the likelier mistake than a missing row; report them first.
         bad = np.flatnonzero(lengths[:rows] != width)
@@ -233,9 +235,7 @@ def _parse_grid(body: bytes, height: int, width: int, path: str) -> np.ndarray:
             f"only {rows} map rows, expected {height}", path=path, line=first_line + rows
         )
     if rows > height:
-        raise MapFormatError(
-            f"more than {height} map rows", path=path, line=first_line + height
-        )
+        raise MapFormatError(f"more than {height} map rows", path=path, line=first_line + height)
     bad = np.flatnonzero(lengths[:height] != width)
     if bad.size:
         i = int(bad[0])
@@ -320,9 +320,7 @@ def read_scenarios(path: str | os.PathLike[str]) -> list[Scenario]:
         if len(parts) != 9:
             parts = line.split()
         if len(parts) != 9:
-            raise MapFormatError(
-                f"expected 9 fields, got {len(parts)}", path=name, line=lineno
-            )
+            raise MapFormatError(f"expected 9 fields, got {len(parts)}", path=name, line=lineno)
         ints = []
         for i in (0, 2, 3, 4, 5, 6, 7):
             try:
@@ -346,9 +344,13 @@ def read_scenarios(path: str | os.PathLike[str]) -> list[Scenario]:
                 field="optimal_length",
             )
         bucket, width, height, sx, sy, gx, gy = ints
-        if width < 1 or height < 1 or min(sx, sy, gx, gy) < 0 or max(sx, gx) >= width or max(
-            sy, gy
-        ) >= height:
+        if (
+            width < 1
+            or height < 1
+            or min(sx, sy, gx, gy) < 0
+            or max(sx, gx) >= width
+            or max(sy, gy) >= height
+        ):
             raise MapFormatError(
                 f"start ({sx}, {sy}) or goal ({gx}, {gy}) outside the {width} x {height} map",
                 path=name,
