@@ -1,0 +1,79 @@
+"""Obstacle slack along a flown polyline, from the planner's exact point clearance.
+
+Clearance (distance to the nearest blocked square, `planner.clearance.point_clearance_m`) is
+1-Lipschitz in position. Segments are sampled every `_STEP_CELLS`; each sample's clearance
+minus half a step bounds the clearance of the stretch around it from below, so minima over the
+samples never overstate the continuous minimum.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.clearance import point_clearance_m
+
+__all__ = ["corner_slack_m", "sample_segments"]
+
+_STEP_CELLS = 0.25
+
+
+def sample_segments(
+    a_xy: np.ndarray, b_xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples along segments ``a[i] -> b[i]`` every quarter cell (ends included).
+
+    Returns
+    -------
+    points : ndarray (M, 2)
+    segment : ndarray of int (M,)
+        Which segment each sample belongs to.
+    t : ndarray (M,)
+        Fraction along its segment, 0 at ``a``, 1 at ``b``.
+    """
+    a = np.asarray(a_xy, dtype=np.float64).reshape(-1, 2)
+    b = np.asarray(b_xy, dtype=np.float64).reshape(-1, 2)
+    length = np.hypot(*(b - a).T)
+    counts = np.maximum(np.ceil(length / _STEP_CELLS).astype(np.int64), 1) + 1
+    segment = np.repeat(np.arange(len(a)), counts)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    index_in_segment = np.arange(counts.sum()) - np.repeat(starts, counts)
+    t = index_in_segment / (counts[segment] - 1)
+    points = a[segment] + (b - a)[segment] * t[:, None]
+    return points, segment, t
+
+
+def corner_slack_m(inflated, waypoints_xy: np.ndarray, radius_m: float) -> np.ndarray:
+    """Largest safe acceptance radius at each waypoint of a polyline (metres; index 0 too).
+
+    A vehicle that switches to the next waypoint anywhere inside a disc of radius R around
+    waypoint i stays inside that disc until it switches, then flies a straight cut to the
+    next waypoint whose distance from the planned segment shrinks linearly from R to 0. So
+    it keeps the body clear (clearance >= r) when
+
+    - every point of the disc has clearance >= r: ``R <= clearance(w_i) - r`` (Lipschitz),
+    - every point q at fraction t along an adjacent segment (counted from w_i) has
+      ``clearance(q) - r >= (1 - t) R``.
+
+    The incoming segment is included too, for vehicles that start turning early.
+    """
+    w = np.asarray(waypoints_xy, dtype=np.float64).reshape(-1, 2)
+    k = len(w)
+    slack = point_clearance_m(inflated, w) - radius_m
+    if k < 2:
+        return slack
+    points, segment, t = sample_segments(w[:-1], w[1:])
+    half_step_m = 0.5 * _STEP_CELLS * inflated.grid.resolution_m
+    margin = point_clearance_m(inflated, points) - half_step_m - radius_m
+    # Segment j joins waypoints j (t = 0) and j + 1 (t = 1). Seen from waypoint j the
+    # deviation allowance is (1 - t) R, seen from j + 1 it is t R.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        from_start = np.where(t < 1.0, margin / (1.0 - t), np.inf)
+        from_end = np.where(t > 0.0, margin / t, np.inf)
+    # A negative margin anywhere near the corner means no radius is safe.
+    from_start = np.where(margin < 0, np.minimum(margin, from_start), from_start)
+    from_end = np.where(margin < 0, np.minimum(margin, from_end), from_end)
+    bound_start = np.full(k, np.inf)
+    bound_end = np.full(k, np.inf)
+    np.minimum.at(bound_start, segment, from_start)
+    np.minimum.at(bound_end, segment + 1, from_end)
+    return np.minimum(slack, np.minimum(bound_start, bound_end))
