@@ -6,6 +6,7 @@ Tree::
     ├── LinkError(ConnectionError)        cannot open, or no heartbeat in time: url, timeout_s
     │   ├── WrongSystemError              heartbeats came, but not from the expected system id
     │   └── SigningError                  bad key, or only badly signed / unsigned packets arrived
+    ├── BridgeValueError(ValueError)      a bad argument (items misnumbered, seq out of range)
     ├── TransferTimeout(TimeoutError)     a protocol step got no answer: step, seq, retries
     ├── TransferCancelled                 the caller cancelled; MISSION_ACK CANCELLED was sent
     ├── MissionProtocolError              the vehicle broke the protocol (early ACCEPTED, bad seq)
@@ -32,6 +33,7 @@ from mavlink_bridge._mavlink import mavlink
 
 __all__ = [
     "BridgeError",
+    "BridgeValueError",
     "CommandRejected",
     "InvalidMissionItem",
     "InvalidParamError",
@@ -79,6 +81,10 @@ def command_result_name(result: int) -> str:
 
 class BridgeError(Exception):
     """Root of every error `mavlink_bridge` raises."""
+
+
+class BridgeValueError(BridgeError, ValueError):
+    """An argument the bridge cannot use (items not numbered 0.., a negative seq, ...)."""
 
 
 class LinkError(BridgeError, ConnectionError):
@@ -255,6 +261,7 @@ class MissionRejected(BridgeError):
         self.operation = operation
         self.seq = seq
         self.mission_type = int(mission_type)
+        self.vehicle_text: str | None = None
         if message is None:
             at = f" at item {seq}" if seq is not None else ""
             message = (

@@ -1,0 +1,353 @@
+"""Whole-plan operations on a vehicle: upload (and prove it by reading back), download, clear,
+set current.
+
+`MissionClient` binds a link (anything that is a `Transport` with a `target`, normally a
+`~mavlink_bridge.link.MavlinkLink` from `connect`) to a firmware. The firmware decides the
+numbering (`missions.Mission.for_firmware`): ArduPilot keeps its home at mission seq 0, so an
+upload gets a placeholder there and a readback ignores what the vehicle puts in it.
+
+    with connect("udpin:0.0.0.0:14540") as link:
+        result = upload_mission(link, mission)            # verify=True: read back, compare
+        print(result.verified, result.retries, result.seconds)
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from mavlink_bridge.compare import Comparison, verify_items
+from mavlink_bridge.errors import BridgeValueError, LinkError
+from mavlink_bridge.transfer import (
+    Clock,
+    ProgressCallback,
+    SetCurrentResult,
+    Target,
+    TransferConfig,
+    TransferResult,
+    clear_items,
+    download_items,
+    set_current_item,
+    upload_items,
+)
+from missions.items import MissionItem, MissionType
+from missions.mission import FIRMWARES, HomePosition, Mission
+
+__all__ = [
+    "DownloadResult",
+    "MissionClient",
+    "UploadResult",
+    "clear_mission",
+    "download_mission",
+    "set_current",
+    "upload_mission",
+]
+
+_PARTS = (MissionType.MISSION, MissionType.FENCE, MissionType.RALLY)
+
+
+@dataclass(frozen=True, kw_only=True)
+class UploadResult:
+    """An upload the vehicle acknowledged (and, if `verified`, read back equal).
+
+    Attributes
+    ----------
+    mission : Mission
+        What was sent, numbered for `firmware`.
+    firmware : str
+    transfers : tuple of TransferResult
+        One per mission type uploaded, in order (mission, fence, rally).
+    comparisons : tuple of Comparison
+        The readback comparisons (empty without verify); their `tolerated` differences list
+        what the vehicle changed within known quirks.
+    verified : bool
+    retries : int
+        Retransmissions over all transfers (readback included).
+    seconds : float
+    """
+
+    mission: Mission
+    firmware: str
+    transfers: tuple[TransferResult, ...]
+    comparisons: tuple[Comparison, ...] = ()
+    verified: bool = False
+    retries: int = 0
+    seconds: float = 0.0
+
+    @property
+    def items(self) -> int:
+        """Items sent over all mission types."""
+        return sum(t.count for t in self.transfers)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DownloadResult:
+    """What the vehicle holds.
+
+    Attributes
+    ----------
+    mission : Mission
+        As stored, numbered for `firmware` (ArduPilot: its home at ``items[0]``;
+        `Mission.real_items` drops it). `planned_home` is that home when it is set.
+    firmware : str
+    transfers : tuple of TransferResult
+    retries : int
+    seconds : float
+    """
+
+    mission: Mission
+    firmware: str
+    transfers: tuple[TransferResult, ...]
+    retries: int = 0
+    seconds: float = 0.0
+
+    @property
+    def items(self) -> tuple[MissionItem, ...]:
+        """The mission items as downloaded."""
+        return self.mission.items
+
+
+def _resolve_firmware(link, firmware: str | None) -> str:
+    if firmware is not None:
+        if firmware not in FIRMWARES:
+            raise BridgeValueError(f"firmware must be one of {FIRMWARES}, got {firmware!r}")
+        return firmware
+    vehicle = getattr(link, "vehicle", None)
+    detected = getattr(vehicle, "firmware", None)
+    if detected in FIRMWARES:
+        return detected
+    autopilot = getattr(vehicle, "autopilot", None)
+    raise BridgeValueError(
+        f"cannot tell the firmware from HEARTBEAT.autopilot={autopilot!r} "
+        "(12 = PX4, 3 = ArduPilot); pass firmware='px4' or firmware='ardupilot'"
+    )
+
+
+class MissionClient:
+    """Mission operations on one vehicle.
+
+    Parameters
+    ----------
+    link : Transport
+        With a ``target`` (`Target`) unless `target` is given, and a ``vehicle``
+        (`VehicleInfo`) unless `firmware` is given.
+    firmware : {"px4", "ardupilot"}, optional
+        Overrides the HEARTBEAT's autopilot.
+    target : Target, optional
+    clock : callable
+        Monotonic seconds (inject a fake one for tests).
+    config : TransferConfig, optional
+    """
+
+    def __init__(
+        self,
+        link,
+        firmware: str | None = None,
+        *,
+        target: Target | None = None,
+        clock: Clock = time.monotonic,
+        config: TransferConfig | None = None,
+    ) -> None:
+        self.link = link
+        self.target = target or getattr(link, "target", None)
+        if self.target is None:
+            raise LinkError(
+                "the link has no target vehicle yet: wait for its heartbeat "
+                "(connect() does) or pass target=Target(system=...)",
+                url=getattr(link, "url", None),
+            )
+        if firmware is not None:
+            _resolve_firmware(link, firmware)  # validate now
+        self._firmware = firmware
+        self.clock = clock
+        self.config = config or TransferConfig()
+
+    @property
+    def firmware(self) -> str:
+        """``"px4"`` or ``"ardupilot"``: the override, else from the vehicle's HEARTBEAT.
+
+        Clear and set-current do not need it, so an unknown autopilot only fails the
+        operations that number items.
+        """
+        return _resolve_firmware(self.link, self._firmware)
+
+    def _kw(self) -> dict:
+        return {"target": self.target, "clock": self.clock, "config": self.config}
+
+    def upload(
+        self,
+        mission: Mission,
+        *,
+        verify: bool = True,
+        progress: ProgressCallback | None = None,
+        cancel=None,
+    ) -> UploadResult:
+        """Upload the mission, then the fence, then the rally points (those present).
+
+        The mission is renumbered for the vehicle's firmware first. With `verify`, each part
+        is downloaded again and compared item by item (`compare.verify_items`).
+
+        Parameters
+        ----------
+        mission : Mission
+        verify : bool
+        progress : callable(done, total), optional
+            Items confirmed by the vehicle over all parts (readback not counted).
+        cancel : callable or threading.Event, optional
+
+        Raises
+        ------
+        MissionRejected, MissionProtocolError, TransferTimeout, TransferCancelled
+        VerificationError
+            The readback differs beyond the firmware's known quirks.
+        """
+        if not isinstance(mission, Mission):
+            raise BridgeValueError(f"upload needs a Mission, got {type(mission).__name__}")
+        start = self.clock()
+        plan = mission.for_firmware(self.firmware)
+        parts = [(kind, plan.items_of_type(kind)) for kind in _PARTS]
+        parts = [(kind, items) for kind, items in parts if items or kind == MissionType.MISSION]
+        total = sum(len(items) for _, items in parts)
+        offset = 0
+        transfers: list[TransferResult] = []
+        for kind, items in parts:
+            base = offset
+
+            def part_progress(done: int, _count: int, base: int = base) -> None:
+                if progress is not None:
+                    progress(base + done, total)
+
+            transfers.append(
+                upload_items(
+                    self.link,
+                    items,
+                    mission_type=kind,
+                    progress=part_progress,
+                    cancel=cancel,
+                    firmware=self.firmware,
+                    **self._kw(),
+                )
+            )
+            offset += len(items)
+        comparisons: list[Comparison] = []
+        retries = sum(t.retries for t in transfers)
+        if verify:
+            for kind, items in parts:
+                readback = download_items(self.link, mission_type=kind, cancel=cancel, **self._kw())
+                retries += readback.retries
+                comparisons.append(
+                    verify_items(
+                        items,
+                        readback.items,
+                        mission_type=kind,
+                        firmware=self.firmware,
+                        float_items=readback.float_items,
+                    )
+                )
+        return UploadResult(
+            mission=plan,
+            firmware=self.firmware,
+            transfers=tuple(transfers),
+            comparisons=tuple(comparisons),
+            verified=verify,
+            retries=retries,
+            seconds=self.clock() - start,
+        )
+
+    def download(
+        self,
+        mission_types: int | Iterable[int] = MissionType.MISSION,
+        *,
+        progress: ProgressCallback | None = None,
+        cancel=None,
+    ) -> DownloadResult:
+        """Download the given mission types (default the mission only) into a `Mission`."""
+        start = self.clock()
+        kinds = [mission_types] if isinstance(mission_types, int) else list(mission_types)
+        if not kinds or any(int(k) not in _PARTS for k in kinds):
+            raise BridgeValueError(f"mission_types must be among 0, 1, 2, got {mission_types!r}")
+        got: dict[int, tuple[MissionItem, ...]] = {}
+        transfers = []
+        for kind in kinds:
+            result = download_items(
+                self.link, mission_type=int(kind), progress=progress, cancel=cancel, **self._kw()
+            )
+            transfers.append(result)
+            got[int(kind)] = result.items
+        items = got.get(MissionType.MISSION, ())
+        home = None
+        if self.firmware == "ardupilot" and items and (items[0].x or items[0].y):
+            home = HomePosition(
+                lat_deg=items[0].x / 1e7, lon_deg=items[0].y / 1e7, alt_amsl_m=items[0].z
+            )
+        mission = Mission(
+            items=items,
+            fence=got.get(MissionType.FENCE, ()),
+            rally=got.get(MissionType.RALLY, ()),
+            firmware=self.firmware,
+            planned_home=home,
+        )
+        return DownloadResult(
+            mission=mission,
+            firmware=self.firmware,
+            transfers=tuple(transfers),
+            retries=sum(t.retries for t in transfers),
+            seconds=self.clock() - start,
+        )
+
+    def clear(self, mission_type: int = MissionType.ALL) -> TransferResult:
+        """Clear one mission type, or everything (255, the default)."""
+        return clear_items(self.link, mission_type=mission_type, **self._kw())
+
+    def set_current(self, seq: int) -> SetCurrentResult:
+        """Make item `seq` current (vehicle numbering: on ArduPilot 1 is the first real item)."""
+        return set_current_item(self.link, seq, **self._kw())
+
+
+def upload_mission(
+    link,
+    mission: Mission,
+    *,
+    verify: bool = True,
+    progress: ProgressCallback | None = None,
+    firmware: str | None = None,
+    cancel=None,
+    config: TransferConfig | None = None,
+) -> UploadResult:
+    """Upload `mission` over `link` and, by default, prove it by reading it back.
+
+    See `MissionClient.upload`.
+    """
+    client = MissionClient(link, firmware, config=config)
+    return client.upload(mission, verify=verify, progress=progress, cancel=cancel)
+
+
+def download_mission(
+    link,
+    mission_type: int | Iterable[int] = MissionType.MISSION,
+    *,
+    firmware: str | None = None,
+    progress: ProgressCallback | None = None,
+    config: TransferConfig | None = None,
+) -> DownloadResult:
+    """Download what the vehicle holds. See `MissionClient.download`."""
+    return MissionClient(link, firmware, config=config).download(mission_type, progress=progress)
+
+
+def clear_mission(
+    link,
+    mission_type: int = MissionType.ALL,
+    *,
+    firmware: str | None = None,
+    config: TransferConfig | None = None,
+) -> TransferResult:
+    """Clear a mission type on the vehicle (255 = all). See `MissionClient.clear`."""
+    return MissionClient(link, firmware, config=config).clear(mission_type)
+
+
+def set_current(
+    link, seq: int, *, firmware: str | None = None, config: TransferConfig | None = None
+) -> SetCurrentResult:
+    """Set the current mission item. See `MissionClient.set_current`."""
+    return MissionClient(link, firmware, config=config).set_current(seq)

@@ -1,0 +1,398 @@
+"""A MAVLink 2 connection to one vehicle: open, find the autopilot, keep our heartbeat going.
+
+`MavlinkLink` wraps a pymavlink connection and is the real `~mavlink_bridge.transfer.Transport`.
+`connect` is the usual entry point::
+
+    with connect("udpin:0.0.0.0:14540") as link:       # PX4 SITL offboard port
+        print(link.vehicle.firmware, link.target.system)
+
+Connection strings are pymavlink's: ``udpin:HOST:PORT`` (listen; SITL and most telemetry
+radios via mavlink-router), ``udpout:HOST:PORT`` (send first), ``tcp:HOST:PORT`` (ArduPilot
+SITL 5760), ``tcpin:HOST:PORT``, or a serial device (``/dev/ttyUSB0``, ``COM3``) with `baud`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import re
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from mavlink_bridge._mavlink import mavlink, mavutil
+from mavlink_bridge.errors import BridgeValueError, LinkError, SigningError, WrongSystemError
+from mavlink_bridge.signing import SigningConfig, apply_signing
+from mavlink_bridge.transfer import Target
+
+__all__ = ["MavlinkLink", "VehicleInfo", "connect", "firmware_for_autopilot", "parse_url"]
+
+_NETWORK = re.compile(r"^(udpin|udpout|udp|udpbcast|tcp|tcpin):(\[[^\]]+\]|[^:]+):(\d+)$")
+_AUTOPILOT_FIRMWARE = {
+    mavlink.MAV_AUTOPILOT_PX4: "px4",
+    mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ardupilot",
+}
+
+
+def firmware_for_autopilot(autopilot: int) -> str | None:
+    """``"px4"`` / ``"ardupilot"`` for a HEARTBEAT.autopilot value (12 / 3), else None."""
+    return _AUTOPILOT_FIRMWARE.get(int(autopilot))
+
+
+def parse_url(url: str) -> tuple[str, str, int | None]:
+    """``(kind, host_or_device, port)`` for a connection string, or `LinkError` saying why.
+
+    Examples
+    --------
+    >>> parse_url("udpin:0.0.0.0:14550")
+    ('udpin', '0.0.0.0', 14550)
+    >>> parse_url("/dev/ttyACM0")
+    ('serial', '/dev/ttyACM0', None)
+    """
+    if not isinstance(url, str) or not url.strip():
+        raise LinkError(f"empty connection string {url!r}", url=str(url))
+    url = url.strip()
+    match = _NETWORK.match(url)
+    if match:
+        kind, host, port = match.group(1), match.group(2), int(match.group(3))
+        if not 0 <= port <= 65535:
+            raise LinkError(f"{url}: port {port} is outside 0..65535", url=url)
+        return kind, host, port
+    head = url.split(":", 1)[0]
+    if head in ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin"):
+        raise LinkError(f"{url}: expected {head}:HOST:PORT (e.g. {head}:127.0.0.1:14550)", url=url)
+    if url.startswith("/") or re.match(r"^COM\d+$", url, re.IGNORECASE):
+        return "serial", url, None
+    raise LinkError(
+        f"{url!r} is not a connection string: use udpin:HOST:PORT, udpout:HOST:PORT, "
+        "tcp:HOST:PORT, tcpin:HOST:PORT or a serial device such as /dev/ttyUSB0",
+        url=url,
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleInfo:
+    """What the autopilot's HEARTBEAT told us.
+
+    Attributes
+    ----------
+    system, component : int
+        Its MAVLink ids.
+    autopilot : int
+        ``MAV_AUTOPILOT`` (12 PX4, 3 ArduPilot).
+    vehicle_type : int
+        ``MAV_TYPE`` (2 quadrotor).
+    firmware : str or None
+        ``"px4"``, ``"ardupilot"`` or None for other autopilots.
+    signed : bool
+        Whether its packets carry a signature.
+    """
+
+    system: int
+    component: int
+    autopilot: int
+    vehicle_type: int
+    firmware: str | None
+    signed: bool = False
+
+
+class MavlinkLink:
+    """A pymavlink connection as a `Transport`, with our heartbeat and vehicle discovery.
+
+    Parameters
+    ----------
+    connection
+        An open pymavlink connection (``mavutil.mavlink_connection(...)``).
+    url : str
+        For messages.
+    heartbeat_rate_hz : float
+        Our GCS heartbeat rate (1 Hz: what autopilots use to detect the GCS link).
+    signing : SigningConfig, optional
+        Applied at once; see `mavlink_bridge.signing`.
+
+    Use `open` / `connect` rather than the constructor.
+    """
+
+    def __init__(
+        self,
+        connection,
+        *,
+        url: str,
+        heartbeat_rate_hz: float = 1.0,
+        signing: SigningConfig | None = None,
+    ) -> None:
+        if not (math.isfinite(heartbeat_rate_hz) and heartbeat_rate_hz > 0):
+            raise BridgeValueError(f"heartbeat_rate_hz must be > 0, got {heartbeat_rate_hz!r}")
+        self._conn = connection
+        self.url = url
+        self.source_system = int(connection.mav.srcSystem)
+        self.source_component = int(connection.mav.srcComponent)
+        self._send_lock = threading.Lock()
+        self._period = 1.0 / heartbeat_rate_hz
+        self._stop = threading.Event()
+        self._heartbeat_thread: threading.Thread | None = None
+        self.heartbeats_sent = 0
+        self.signature_failures = 0
+        self.signing = signing
+        if signing is not None:
+            apply_signing(connection, signing)
+        self.vehicle: VehicleInfo | None = None
+        self.target: Target | None = None
+
+    @classmethod
+    def open(
+        cls,
+        url: str,
+        *,
+        baud: int = 57600,
+        source_system: int = 255,
+        source_component: int = mavlink.MAV_COMP_ID_MISSIONPLANNER,
+        heartbeat_rate_hz: float = 1.0,
+        signing: SigningConfig | None = None,
+    ) -> MavlinkLink:
+        """Open `url` (MAVLink 2). Raises `LinkError` naming the URL if that fails."""
+        parse_url(url)
+        ids = (("source_system", source_system), ("source_component", source_component))
+        for name, value in ids:
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 255:
+                raise BridgeValueError(f"{name} must be an int in 1..255, got {value!r}")
+        try:
+            connection = mavutil.mavlink_connection(
+                url,
+                baud=baud,
+                source_system=source_system,
+                source_component=source_component,
+                autoreconnect=False,
+                retries=0,  # one TCP connect attempt: pymavlink would print and sleep between
+            )
+        except (OSError, ValueError) as exc:  # sockets, serial (SerialException is an OSError)
+            raise LinkError(f"cannot open {url}: {exc}", url=url) from exc
+        return cls(connection, url=url, heartbeat_rate_hz=heartbeat_rate_hz, signing=signing)
+
+    # -- Transport --------------------------------------------------------------------------
+
+    def send(self, message) -> None:
+        """Send a pymavlink message object (thread-safe: the heartbeat thread sends too)."""
+        with self._send_lock:
+            try:
+                self._conn.mav.send(message)
+            except OSError as exc:
+                raise LinkError(f"{self.url}: send failed: {exc}", url=self.url) from exc
+
+    def recv(self, timeout_s: float):
+        """The next valid message within `timeout_s`, or None. BAD_DATA is counted, not returned."""
+        deadline = time.monotonic() + max(0.0, timeout_s)
+        while True:
+            try:
+                message = self._conn.recv_msg()
+            except OSError as exc:
+                raise LinkError(f"{self.url}: receive failed: {exc}", url=self.url) from exc
+            if message is not None:
+                if message.get_type() != "BAD_DATA":
+                    return message
+                if "signature" in str(getattr(message, "reason", "")).lower():
+                    self.signature_failures += 1
+                continue
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            self._conn.select(min(remaining, 0.05))
+
+    # -- our heartbeat ----------------------------------------------------------------------
+
+    def send_heartbeat(self) -> None:
+        """One GCS HEARTBEAT (type GCS, autopilot INVALID)."""
+        self.send(
+            mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_GCS,
+                mavlink.MAV_AUTOPILOT_INVALID,
+                0,
+                0,
+                mavlink.MAV_STATE_ACTIVE,
+                3,
+            )
+        )
+        self.heartbeats_sent += 1
+
+    def start_heartbeat(self) -> None:
+        """Send our heartbeat now and then at the configured rate from a daemon thread.
+
+        The first one goes out at once: on ``udpout`` / ``tcp`` links the vehicle only learns
+        of us from our first packet.
+        """
+        if self._heartbeat_thread is not None:
+            return
+        self._stop.clear()
+        self.send_heartbeat()
+
+        def run() -> None:
+            while not self._stop.wait(self._period):
+                try:
+                    self.send_heartbeat()
+                except LinkError:
+                    return  # the link is gone; the transfer loop reports it
+
+        self._heartbeat_thread = threading.Thread(
+            target=run, name=f"gcs-heartbeat {self.url}", daemon=True
+        )
+        self._heartbeat_thread.start()
+
+    def stop_heartbeat(self) -> None:
+        """Stop the heartbeat thread (waits for it)."""
+        self._stop.set()
+        if self._heartbeat_thread is not None:
+            self._heartbeat_thread.join(timeout=2.0)
+            self._heartbeat_thread = None
+
+    # -- vehicle discovery ------------------------------------------------------------------
+
+    def wait_heartbeat(
+        self,
+        timeout_s: float = 10.0,
+        *,
+        target_system: int | None = None,
+        target_component: int | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> VehicleInfo:
+        """Wait for an autopilot's HEARTBEAT and make it this link's `target`.
+
+        Ground stations (``MAV_TYPE_GCS``) and components without an autopilot
+        (``MAV_AUTOPILOT_INVALID``: cameras, gimbals, companions) are skipped. With
+        `target_system`, only that system id is accepted.
+
+        Raises
+        ------
+        WrongSystemError
+            Autopilots answered, but not `target_system` (lists those seen).
+        SigningError
+            Only packets that failed the signature check arrived (wrong key?).
+        LinkError
+            Nothing answered within `timeout_s` (names the URL and the wait).
+        """
+        if target_system is not None and not 1 <= int(target_system) <= 255:
+            raise BridgeValueError(f"target_system must be 1..255, got {target_system!r}")
+        start = clock()
+        deadline = start + timeout_s
+        seen: set[int] = set()
+        failures_before = self.signature_failures
+        signed_before = self._conn.mav.signing.sig_count
+        while True:
+            remaining = deadline - clock()
+            if remaining <= 0:
+                break
+            message = self.recv(min(remaining, 0.25))
+            if message is None or message.get_type() != "HEARTBEAT":
+                continue
+            if (
+                message.type == mavlink.MAV_TYPE_GCS
+                or message.autopilot == mavlink.MAV_AUTOPILOT_INVALID
+            ):
+                continue
+            system = message.get_srcSystem()
+            if target_system is not None and system != int(target_system):
+                seen.add(system)
+                continue
+            component = message.get_srcComponent() if target_component is None else target_component
+            info = VehicleInfo(
+                system=system,
+                component=int(component),
+                autopilot=int(message.autopilot),
+                vehicle_type=int(message.type),
+                firmware=firmware_for_autopilot(message.autopilot),
+                signed=self._conn.mav.signing.sig_count > signed_before,
+            )
+            self.vehicle = info
+            self.target = Target(
+                system=system,
+                component=int(component),
+                own_system=self.source_system,
+                own_component=self.source_component,
+            )
+            return info
+        waited = clock() - start
+        if seen:
+            raise WrongSystemError(
+                f"{self.url}: no heartbeat from system {target_system} within {waited:.1f} s; "
+                f"autopilots seen: {sorted(seen)} (check --target-system)",
+                expected_system=int(target_system),
+                seen_systems=tuple(sorted(seen)),
+                url=self.url,
+                timeout_s=timeout_s,
+            )
+        failures = self.signature_failures - failures_before
+        if failures:
+            hint = (
+                "the signing key differs from the vehicle's"
+                if self.signing is not None
+                else "the vehicle signs and we have no key"
+            )
+            raise SigningError(
+                f"{self.url}: {failures} packets failed the MAVLink 2 signature check and no "
+                f"valid heartbeat arrived within {waited:.1f} s ({hint}; or unsigned packets "
+                "are not allowed)",
+                bad_signatures=int(self._conn.mav.signing.badsig_count),
+                unsigned_rejected=max(0, failures - int(self._conn.mav.signing.badsig_count)),
+                url=self.url,
+                timeout_s=timeout_s,
+            )
+        raise LinkError(
+            f"no heartbeat from an autopilot on {self.url} within {timeout_s:g} s "
+            "(is the vehicle or SITL running, and sending to this address?)",
+            url=self.url,
+            timeout_s=timeout_s,
+        )
+
+    # -- lifetime ---------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Stop the heartbeat and close the connection."""
+        self.stop_heartbeat()
+        with contextlib.suppress(OSError):  # already gone; nothing left to release
+            self._conn.close()
+
+    def __enter__(self) -> MavlinkLink:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def connect(
+    url: str,
+    *,
+    target_system: int | None = None,
+    target_component: int | None = None,
+    baud: int = 57600,
+    source_system: int = 255,
+    source_component: int = mavlink.MAV_COMP_ID_MISSIONPLANNER,
+    heartbeat_timeout_s: float = 10.0,
+    heartbeat_rate_hz: float = 1.0,
+    signing: SigningConfig | None = None,
+) -> MavlinkLink:
+    """Open `url`, start our 1 Hz heartbeat, and wait for the autopilot's heartbeat.
+
+    Returns a link whose `target` is the vehicle (the first autopilot heard, or
+    `target_system`). On failure the connection is closed and the error re-raised.
+
+    Raises
+    ------
+    LinkError, WrongSystemError, SigningError
+    """
+    link = MavlinkLink.open(
+        url,
+        baud=baud,
+        source_system=source_system,
+        source_component=source_component,
+        heartbeat_rate_hz=heartbeat_rate_hz,
+        signing=signing,
+    )
+    try:
+        link.start_heartbeat()
+        link.wait_heartbeat(
+            heartbeat_timeout_s, target_system=target_system, target_component=target_component
+        )
+    except BaseException:
+        link.close()
+        raise
+    return link
