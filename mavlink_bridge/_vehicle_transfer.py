@@ -314,8 +314,8 @@ class Px4MissionServer:
             and now - self._last_recv > self._timings.transfer_timeout_s
         ):
             # PX4 only tells the operator; it sends no MISSION_ACK when it gives up.
-            self._text(SEVERITY_CRITICAL, "Operation timeout")
             self._idle()
+            self._text(SEVERITY_CRITICAL, "Operation timeout")
 
     def _on_count(self, message, now: float) -> None:
         src = _src(message)
@@ -410,9 +410,9 @@ class Px4MissionServer:
         else:
             result = self._check_item(item, as_int)
         if result != ACCEPTED:
+            self._idle()  # state first: observers see the ACK only after the change
             self._text(SEVERITY_CRITICAL, "IGN MISSION_ITEM: Invalid item")
             self._ack(src, result)
-            self._idle()
             return
         if item.current:
             self._transfer_current = item.seq
@@ -775,8 +775,8 @@ class ArduPilotMissionServer:
             elif not self._store.write_item(prot.mission_type, stored):
                 result = ERROR
         if result != ACCEPTED:
-            self._ack(src, result, prot.mission_type)
             self._stop(prot)
+            self._ack(src, result, prot.mission_type)
             return
         prot.time_last_receive = now
         prot.request_i += 1

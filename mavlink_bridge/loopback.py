@@ -40,6 +40,8 @@ from mavlink_bridge._vehicle_transfer import (
     VehicleTimings,
     WritableMissionStore,
 )
+from mavlink_bridge.errors import SigningError
+from mavlink_bridge.signing import load_key
 from mavlink_bridge.vehicle import MissionStore, StationaryVehicle, VehicleModel
 from missions.items import MissionItem
 
@@ -514,10 +516,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sysid", type=int, default=1)
     parser.add_argument("--compid", type=int, default=1)
     parser.add_argument("--capacity", type=int, default=None, help="max mission items")
-    parser.add_argument("--signing-key-hex", default=None, help="64 hex digits (32 bytes)")
+    parser.add_argument(
+        "--signing-key", default=None, help="64 hex digits, or a file holding the key"
+    )
     parser.add_argument("--not-ready-s", type=float, default=0.0)
     args = parser.parse_args(argv)
-    key = bytes.fromhex(args.signing_key_hex) if args.signing_key_hex else None
+    try:
+        key = load_key(args.signing_key) if args.signing_key else None
+    except SigningError as exc:
+        parser.error(str(exc))
     autopilot = LoopbackAutopilot(
         args.profile,
         args.listen,

@@ -83,6 +83,13 @@ class RawGcs:
             if msg.get_type() in types and (where is None or where(msg)):
                 return msg
 
+    def saw(self, types, where=None) -> bool:
+        """Whether a message of `types` satisfying `where` was received already (or arrives)."""
+        types = (types,) if isinstance(types, str) else tuple(types)
+        if any(m.get_type() in types and (where is None or where(m)) for m in self.received):
+            return True
+        return self.recv(types, timeout=1.0, where=where) is not None
+
     def expect_none(self, types, timeout: float = 0.3, where=None) -> None:
         """Fail if a message of `types` arrives within `timeout`."""
         msg = self.recv(types, timeout=timeout, where=where)
