@@ -1,0 +1,277 @@
+"""Waypoint reduction: from a grid path to the few straight legs a drone flies.
+
+The grid path visits cell centres and the inflation only checked those centres. The flown
+polyline is checked continuously instead: a shortcut replacing the grid sub-path P is taken only
+if the straight segment keeps, at every point, at least ``min over P of the clearance target``,
+where a cell's target is its ``required_m`` (the mode's k * D) - or its own clearance for an
+endpoint lying inside the safety band - and never less than the drone radius r (mode ``none``
+plans a point robot: the target is only "do not touch an obstacle").
+
+Guarantees (mode other than ``none``):
+
+- every shortcut keeps its target continuously, so the polyline keeps >= r everywhere except
+  on kept grid steps that themselves dip below r (a diagonal step between two safe centres can
+  pass sqrt(2)-multiples closer to a corner); those are repaired with a sideways detour point
+  where possible, and any left are reported in `Reduction.segments_below_radius`;
+- the first / last waypoint are the start / goal cell centres;
+- without repairs the polyline is never longer than the grid path (each shortcut is a chord).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner import _reduction_kernels as _rk
+from planner._clearance_kernels import segment_clearance
+from planner.clearance import _field, point_clearance_m
+
+__all__ = ["Reduction", "reduce_path", "reduce_waypoints"]
+
+# Mode "none" flies a point robot: a leg may pass anywhere that does not touch an obstacle.
+_NONE_TARGET_CELLS = 1e-6
+# Failed candidates tolerated past the first blocked run before the anchor stops looking.
+_LOOKAHEAD = 6
+_PULL_CHECKS = 24
+_PULL_PASSES = 3
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, kw_only=True)
+class Reduction:
+    """A reduced path and its clearance audit. Arrays are read-only.
+
+    Attributes
+    ----------
+    waypoints : ndarray of float64, shape (K, 2)
+        Cell coordinates ``(x, y)``; first is the start, last the goal.
+    path_index : ndarray of int64, shape (K,)
+        Index of each waypoint in the grid path, -1 for a detour point added by a repair.
+    waypoint_clearance_m : ndarray of float64, shape (K,)
+        Exact clearance of each waypoint.
+    segment_clearance_m : ndarray of float64, shape (K - 1,)
+        Exact minimum clearance along each leg.
+    segment_target_m : ndarray of float64, shape (K - 1,)
+        The clearance each leg had to keep (min target over the grid cells it replaces).
+    min_clearance_m : float
+        Minimum continuous clearance of the whole polyline.
+    length_m, grid_length_m : float
+        Euclidean length of the polyline and of the grid path.
+    grid_steps : int
+        Steps of the grid path.
+    grid_steps_below_target : int
+        Grid steps whose own segment dips below min(target) of their two cells.
+    grid_steps_below_radius : int
+        Grid steps that dip below the drone radius (0 for mode ``none``).
+    repaired : int
+        Kept grid steps that dipped below target and got a detour point.
+    segments_below_target : ndarray of int64
+        Legs (index into segments) still below their target.
+    segments_below_radius : ndarray of int64
+        Legs still below the drone radius: the operator must know (empty for ``none``).
+    """
+
+    waypoints: np.ndarray
+    path_index: np.ndarray
+    waypoint_clearance_m: np.ndarray
+    segment_clearance_m: np.ndarray
+    segment_target_m: np.ndarray
+    min_clearance_m: float
+    length_m: float
+    grid_length_m: float
+    grid_steps: int
+    grid_steps_below_target: int
+    grid_steps_below_radius: int
+    repaired: int
+    segments_below_target: np.ndarray
+    segments_below_radius: np.ndarray
+
+
+def _validate_cells(cells, grid) -> np.ndarray:
+    arr = np.asarray(cells)
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
+        raise ValueError(f"cells must have shape (N, 2) with N >= 1, got {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.integer) and (
+        not np.all(np.isfinite(arr)) or not np.all(arr == np.round(arr))
+    ):
+        raise ValueError("cells must hold integer cell coordinates")
+    arr = arr.astype(np.int64)
+    x, y = arr[:, 0], arr[:, 1]
+    inside = (x >= 0) & (x < grid.width) & (y >= 0) & (y < grid.height)
+    if not np.all(inside):
+        bad = tuple(int(v) for v in arr[np.argmin(inside)])
+        raise ValueError(f"cell {bad} lies outside the {grid.width}x{grid.height} map")
+    steps = np.abs(np.diff(arr, axis=0))
+    if np.any(steps.max(axis=1, initial=1) > 1) or np.any(steps.sum(axis=1) == 0):
+        k = int(np.argmax((steps.max(axis=1) > 1) | (steps.sum(axis=1) == 0)))
+        raise ValueError(
+            f"cells {tuple(arr[k])} -> {tuple(arr[k + 1])} is not a step to an 8-neighbour"
+        )
+    return arr
+
+
+def _candidates(cells: np.ndarray, jump_points) -> np.ndarray:
+    """Turning points of the cell path (direction changes), its ends, and the jump points."""
+    n = cells.shape[0]
+    marks = np.zeros(n, dtype=bool)
+    marks[0] = marks[-1] = True
+    if n > 2:
+        d = np.diff(cells, axis=0)
+        turn = np.any(d[1:] != d[:-1], axis=1)
+        marks[1:-1] |= turn
+    if jump_points is not None:
+        jp = np.asarray(jump_points, dtype=np.int64).reshape(-1, 2)
+        index: dict[tuple[int, int], int] = {}
+        for i, (x, y) in enumerate(cells.tolist()):
+            index.setdefault((x, y), i)
+        for x, y in jp.tolist():
+            i = index.get((x, y))
+            if i is None:
+                raise ValueError(f"jump point {(x, y)} is not on the cell path")
+            marks[i] = True
+    return np.flatnonzero(marks).astype(np.int64)
+
+
+def reduce_path(inflated, cells, jump_points=None) -> Reduction:
+    """Reduce a grid path to straight legs that keep their clearance continuously.
+
+    Parameters
+    ----------
+    inflated : InflatedGrid
+        The grid the path was planned on (its ``grid``, ``drone``, ``mode``, ``edge`` and
+        ``required_m`` are used).
+    cells : array_like of int, shape (N, 2)
+        The full cell path ``(x, y)``, each step to an 8-neighbour.
+    jump_points : array_like of int, shape (M, 2), optional
+        JPS jump points on the path; extra candidate waypoints (turning points are always
+        candidates).
+
+    Returns
+    -------
+    Reduction
+    """
+    grid = inflated.grid
+    wall = inflated.edge == "wall"
+    res = float(grid.resolution_m)
+    cells = _validate_cells(cells, grid)
+    centre = _field(grid, wall)
+    pts = np.ascontiguousarray(cells.astype(np.float64))
+    ys, xs = cells[:, 1], cells[:, 0]
+    none_mode = inflated.mode == "none"
+    radius = float(inflated.drone.radius_m) / res
+    if none_mode:
+        q = np.full(len(cells), _NONE_TARGET_CELLS)
+        floor = _NONE_TARGET_CELLS
+    else:
+        required = np.asarray(inflated.required_m, dtype=np.float64)[ys, xs] / res
+        # An endpoint inside the band cannot have the mode's clearance: target what it has.
+        q = np.maximum(np.minimum(required, centre[ys, xs]), radius)
+        floor = radius
+    q = np.ascontiguousarray(q)
+    blocked = grid.blocked
+
+    below_q, below_r = _rk.audit_steps(blocked, centre, wall, pts, q, 0.0 if none_mode else radius)
+    if len(cells) == 1:
+        idx = np.zeros(1, dtype=np.int64)
+    else:
+        cand = _candidates(cells, jump_points)
+        idx = _rk.greedy_shortcuts(blocked, centre, wall, pts, q, cand, _LOOKAHEAD)
+        idx = _rk.pull_waypoints(blocked, centre, wall, pts, q, idx, _PULL_CHECKS, _PULL_PASSES)
+
+    # Kept grid steps that dip below target: try a sideways detour point.
+    way = [pts[idx[0]]]
+    pidx = [int(idx[0])]
+    target = []
+    repaired = 0
+    for a, b in itertools.pairwise(idx):
+        t = float(q[a : b + 1].min())
+        if b == a + 1 and below_q[a]:
+            ok, px, py = _rk.repair_step(
+                blocked, centre, wall, pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], t, floor
+            )
+            if ok:
+                repaired += 1
+                way.append(np.array([px, py]))
+                pidx.append(-1)
+                target.extend([t, t])
+                way.append(pts[b])
+                pidx.append(int(b))
+                continue
+        way.append(pts[b])
+        pidx.append(int(b))
+        target.append(t)
+    waypoints = np.array(way, dtype=np.float64).reshape(-1, 2)
+    seg = np.array(
+        [
+            segment_clearance(blocked, centre, wall, p[0], p[1], r[0], r[1])
+            for p, r in itertools.pairwise(waypoints)
+        ],
+        dtype=np.float64,
+    )
+    target_arr = np.array(target, dtype=np.float64)
+    wpc = point_clearance_m(grid, waypoints, inflated.edge)
+    min_clear = float(seg.min() * res) if len(seg) else float(wpc[0])
+    if none_mode:
+        # Reported as "no clearance needed"; a leg fails only by touching an obstacle.
+        below_target = np.flatnonzero(seg <= 0.0)
+        target_arr = np.zeros_like(target_arr)
+    else:
+        below_target = np.flatnonzero(seg < target_arr - 1e-9)
+    below_radius = (
+        np.zeros(0, dtype=np.int64) if none_mode else np.flatnonzero(seg < radius - 1e-9)
+    )
+    legs = np.diff(waypoints, axis=0)
+    steps = np.diff(pts, axis=0)
+    return Reduction(
+        waypoints=_readonly(waypoints),
+        path_index=_readonly(np.array(pidx, dtype=np.int64)),
+        waypoint_clearance_m=_readonly(wpc),
+        segment_clearance_m=_readonly(seg * res),
+        segment_target_m=_readonly(target_arr * res),
+        min_clearance_m=min_clear,
+        length_m=float(np.hypot(legs[:, 0], legs[:, 1]).sum() * res),
+        grid_length_m=float(np.hypot(steps[:, 0], steps[:, 1]).sum() * res),
+        grid_steps=int(len(cells) - 1),
+        grid_steps_below_target=int(below_q.sum()),
+        grid_steps_below_radius=int(below_r.sum()),
+        repaired=repaired,
+        segments_below_target=_readonly(below_target.astype(np.int64)),
+        segments_below_radius=_readonly(below_radius.astype(np.int64)),
+    )
+
+
+def reduce_waypoints(inflated, cells, jump_points=None) -> np.ndarray:
+    """The reduced waypoints of `reduce_path`, shape (K, 2), cell coordinates (read-only).
+
+    Parameters
+    ----------
+    inflated : InflatedGrid
+    cells : array_like of int, shape (N, 2)
+    jump_points : array_like of int, shape (M, 2), optional
+
+    Returns
+    -------
+    ndarray of float64, shape (K, 2)
+        First is the start cell centre, last the goal's.
+
+    Examples
+    --------
+    On an empty map the path collapses to the straight line:
+
+    >>> import numpy as np
+    >>> from planner.grid import DroneSpec, OccupancyGrid
+    >>> from types import SimpleNamespace
+    >>> g = OccupancyGrid(blocked=np.zeros((5, 5), dtype=bool))
+    >>> inf = SimpleNamespace(grid=g, drone=DroneSpec(radius_m=0.5), mode="uniform",
+    ...                       edge="open", required_m=np.full((5, 5), 0.5))
+    >>> reduce_waypoints(inf, [(0, 0), (1, 1), (2, 2), (3, 2), (4, 2)]).tolist()
+    [[0.0, 0.0], [4.0, 2.0]]
+    """
+    return reduce_path(inflated, cells, jump_points).waypoints

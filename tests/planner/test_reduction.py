@@ -1,0 +1,289 @@
+"""Waypoint reduction: continuous clearance guarantees on real JPS paths and hand-made ones."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from planner.clearance import centre_clearance_m, segment_clearance_m
+from planner.grid import DroneSpec, OccupancyGrid
+from planner.jps import jps_search
+from planner.reduction import reduce_path, reduce_waypoints
+
+TOL = 1e-9
+
+
+def _inflated(blocked, drone, required_m, mode="local", edge="open", res=1.0):
+    """An InflatedGrid stand-in: the reduction reads grid, drone, mode, edge, required_m."""
+    grid = OccupancyGrid(blocked=np.asarray(blocked, dtype=bool), resolution_m=res)
+    clearance = centre_clearance_m(grid, edge)
+    required = np.broadcast_to(np.asarray(required_m, dtype=float), grid.shape)
+    if mode == "none":
+        traversable = ~grid.blocked
+    else:
+        traversable = ~grid.blocked & (clearance >= required - TOL) & (
+            clearance >= drone.radius_m - TOL
+        )
+    return SimpleNamespace(
+        grid=grid,
+        drone=drone,
+        mode=mode,
+        edge=edge,
+        required_m=required,
+        clearance_m=clearance,
+        traversable=traversable,
+    )
+
+
+def _targets(inf, cells):
+    """Per-cell clearance target, computed here independently of the module."""
+    ys, xs = cells[:, 1], cells[:, 0]
+    if inf.mode == "none":
+        return np.zeros(len(cells))
+    req = inf.required_m[ys, xs]
+    return np.maximum(np.minimum(req, inf.clearance_m[ys, xs]), inf.drone.radius_m)
+
+
+def _check_guarantees(inf, cells, red):
+    res = inf.grid.resolution_m
+    r = inf.drone.radius_m
+    assert np.array_equal(red.waypoints[0], cells[0])
+    assert np.array_equal(red.waypoints[-1], cells[-1])
+    q = _targets(inf, cells)
+    idx = red.path_index
+    assert np.all(np.diff(idx[idx >= 0]) > 0)
+    for k in range(len(red.waypoints) - 1):
+        a, b = red.waypoints[k], red.waypoints[k + 1]
+        exact = segment_clearance_m(inf.grid, a, b, inf.edge)
+        assert red.segment_clearance_m[k] == pytest.approx(exact, abs=1e-12)
+        lo = idx[k] if idx[k] >= 0 else idx[k - 1]
+        hi = idx[k + 1] if idx[k + 1] >= 0 else idx[k + 2]
+        want = q[lo : hi + 1].min()
+        assert red.segment_target_m[k] == pytest.approx(want)
+        if k not in red.segments_below_target:
+            assert exact >= want - TOL * res
+        if inf.mode == "none":
+            assert exact > 0.0
+        elif k not in red.segments_below_radius:
+            assert exact >= r - TOL * res
+    assert red.min_clearance_m == pytest.approx(red.segment_clearance_m.min())
+    if red.repaired == 0:
+        assert red.length_m <= red.grid_length_m + 1e-9
+
+
+@st.composite
+def scenes(draw):
+    h = draw(st.integers(6, 22))
+    w = draw(st.integers(6, 22))
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((h, w)) < draw(st.sampled_from([0.05, 0.12, 0.2]))
+    res = draw(st.sampled_from([1.0, 0.5]))
+    r_cells = draw(st.sampled_from([0.5, 0.75, 1.0, 1.5, 2.0]))
+    m_cells = draw(st.sampled_from([0.0, 0.5, 1.5]))
+    drone = DroneSpec(radius_m=r_cells * res, safety_margin_m=m_cells * res)
+    mode = draw(st.sampled_from(["local", "uniform", "none"]))
+    if mode == "uniform":
+        required = np.full((h, w), drone.inflation_m)
+    elif mode == "local":
+        # A varying k in [r/D, 1]: the case where grid steps can dip below their target.
+        k = rng.uniform(drone.min_coefficient, 1.0, (h, w))
+        required = k * drone.inflation_m
+    else:
+        required = np.zeros((h, w))
+    edge = draw(st.sampled_from(["open", "wall"]))
+    inf = _inflated(blocked, drone, required, mode, edge, res)
+    free = np.argwhere(inf.traversable)
+    if len(free) < 2:
+        return None
+    i, j = rng.choice(len(free), 2, replace=False)
+    start = (int(free[i][1]), int(free[i][0]))
+    goal = (int(free[j][1]), int(free[j][0]))
+    return inf, start, goal
+
+
+SETTINGS = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@SETTINGS
+@given(scenes())
+def test_reduced_jps_paths_keep_their_clearance_continuously(scene):
+    assume(scene is not None)
+    inf, start, goal = scene
+    found = jps_search(inf.traversable, start, goal)
+    assume(found is not None)
+    red = reduce_path(inf, found.cells, found.jump_points)
+    _check_guarantees(inf, found.cells, red)
+    # No corner cutting makes a dip below r impossible: the orthogonal neighbour on the
+    # corner's side is 0.71 cell closer to it than the step's midpoint, and must be traversable.
+    assert red.grid_steps_below_radius == 0
+    assert len(red.segments_below_radius) == 0
+    assert red.waypoint_clearance_m.shape == (len(red.waypoints),)
+
+
+def test_open_map_reduces_to_the_straight_line():
+    drone = DroneSpec(radius_m=1.0, safety_margin_m=1.5)
+    inf = _inflated(np.zeros((40, 60), dtype=bool), drone, drone.inflation_m, "uniform")
+    found = jps_search(inf.traversable, (2, 3), (57, 31))
+    red = reduce_path(inf, found.cells, found.jump_points)
+    assert red.waypoints.tolist() == [[2.0, 3.0], [57.0, 31.0]]
+    assert red.length_m == pytest.approx(math.hypot(55, 28))
+    assert red.length_m < red.grid_length_m
+    assert red.min_clearance_m == math.inf
+
+
+def test_shortcut_keeps_the_margin_around_a_pillar():
+    blocked = np.zeros((30, 30), dtype=bool)
+    blocked[12:18, 12:18] = True
+    drone = DroneSpec(radius_m=1.0, safety_margin_m=1.5)
+    inf = _inflated(blocked, drone, drone.inflation_m, "uniform")
+    found = jps_search(inf.traversable, (2, 15), (27, 15))
+    red = reduce_path(inf, found.cells, found.jump_points)
+    _check_guarantees(inf, found.cells, red)
+    assert red.min_clearance_m >= 2.5 - 1e-9
+    assert len(red.waypoints) <= 4  # around one side of the pillar
+    assert red.length_m < red.grid_length_m
+
+
+def test_single_cell_path_is_one_waypoint():
+    drone = DroneSpec(radius_m=0.5)
+    inf = _inflated(np.zeros((3, 3), dtype=bool), drone, 0.5, "uniform", edge="wall")
+    red = reduce_path(inf, [(1, 1)])
+    assert red.waypoints.tolist() == [[1.0, 1.0]]
+    assert red.min_clearance_m == pytest.approx(1.5)  # the wall is 1.5 cells away
+    assert red.segment_clearance_m.shape == (0,)
+
+
+def test_grid_step_that_dips_below_radius_is_repaired_or_reported():
+    # A hand-made path that cuts the corner region of blocked cell (2, 0): the diagonal step
+    # (0, 1) -> (1, 2) has both centres sqrt(2.5) = 1.58 away but passes sqrt(2) = 1.41 away.
+    blocked = np.zeros((6, 6), dtype=bool)
+    blocked[0, 2] = True
+    drone = DroneSpec(radius_m=1.5)
+    inf = _inflated(blocked, drone, 1.5, "uniform")
+    red = reduce_path(inf, [(0, 1), (1, 2)])
+    assert red.grid_steps_below_radius == 1
+    assert red.grid_steps_below_target == 1
+    # Room on the far side of the corner: a detour point is inserted, not just a warning.
+    assert red.repaired == 1
+    assert len(red.waypoints) == 3 and red.path_index.tolist() == [0, -1, 1]
+    assert len(red.segments_below_radius) == 0
+    assert red.min_clearance_m >= 1.5 - 1e-9
+    _check_guarantees(inf, np.array([(0, 1), (1, 2)]), red)
+
+
+def test_jps_step_between_different_targets_dips_below_target_and_is_repaired():
+    # Varying k (local / obstacle modes): both step cells need 1.5, their corner-side
+    # neighbour (1, 1) only r = 0.5, so JPS may take the diagonal that passes 1.41 away.
+    blocked = np.zeros((6, 6), dtype=bool)
+    blocked[0, 2] = True
+    drone = DroneSpec(radius_m=0.5, safety_margin_m=1.5)
+    required = np.full((6, 6), 1.5)
+    required[1, 1] = 0.5
+    inf = _inflated(blocked, drone, required, "local")
+    found = jps_search(inf.traversable, (0, 1), (1, 2))
+    assert found.cells.tolist() == [[0, 1], [1, 2]]
+    red = reduce_path(inf, found.cells, found.jump_points)
+    assert red.grid_steps_below_target == 1
+    assert red.grid_steps_below_radius == 0
+    assert red.repaired == 1
+    assert red.min_clearance_m >= 1.5 - 1e-9
+    _check_guarantees(inf, found.cells, red)
+
+
+def test_dip_with_no_room_for_a_detour_is_reported():
+    # Obstacles on both sides of the dipping diagonal step leave no sideways room.
+    blocked = np.zeros((5, 5), dtype=bool)
+    blocked[0, 3] = True  # corner (2.5, 0.5) near the midpoint (1.5, 1.5) of (1,1)->(2,2)
+    blocked[3, 0] = True  # corner (0.5, 2.5) on the other side
+    drone = DroneSpec(radius_m=1.5)
+    inf = _inflated(blocked, drone, 1.5, "uniform")
+    red = reduce_path(inf, [(1, 1), (2, 2)])
+    assert red.grid_steps_below_radius == 1
+    assert red.repaired == 0
+    assert red.segments_below_radius.tolist() == [0]
+    assert red.min_clearance_m == pytest.approx(math.sqrt(2.0))
+
+
+def test_start_inside_the_band_targets_its_own_clearance():
+    blocked = np.zeros((12, 20), dtype=bool)
+    blocked[:, 0] = True
+    drone = DroneSpec(radius_m=1.0, safety_margin_m=2.0)
+    inf = _inflated(blocked, drone, drone.inflation_m, "uniform")
+    # (2, 6) has clearance 1.5: >= r, < D = 3. The first leg may keep only that much.
+    cells = np.array([(2, 6), (3, 6), (4, 6), (5, 6), (6, 6), (7, 6), (8, 6)])
+    red = reduce_path(inf, cells)
+    assert red.waypoints.tolist() == [[2.0, 6.0], [8.0, 6.0]]
+    assert red.segment_target_m.tolist() == pytest.approx([1.5])
+    assert len(red.segments_below_target) == 0
+
+
+def test_none_mode_never_touches_an_obstacle_but_may_come_closer_than_r():
+    blocked = np.zeros((10, 10), dtype=bool)
+    blocked[0:6, 5] = True
+    drone = DroneSpec(radius_m=2.0)
+    inf = _inflated(blocked, drone, 0.0, "none")
+    found = jps_search(inf.traversable, (4, 0), (6, 0))
+    red = reduce_path(inf, found.cells, found.jump_points)
+    _check_guarantees(inf, found.cells, red)
+    assert 0.0 < red.min_clearance_m < 2.0
+    assert len(red.segments_below_radius) == 0
+
+
+def test_reduce_waypoints_returns_the_polyline_in_cell_coordinates():
+    drone = DroneSpec(radius_m=0.5)
+    inf = _inflated(np.zeros((5, 5), dtype=bool), drone, 0.5, "uniform", res=0.5)
+    way = reduce_waypoints(inf, [(0, 0), (1, 1), (2, 2), (3, 2), (4, 2)])
+    assert way.dtype == np.float64 and way.tolist() == [[0.0, 0.0], [4.0, 2.0]]
+    assert not way.flags.writeable
+
+
+@pytest.mark.parametrize(
+    "cells, match",
+    [
+        ([(0, 0), (2, 0)], "8-neighbour"),
+        ([(0, 0), (0, 0)], "8-neighbour"),
+        ([(0, 0), (-1, 0)], "outside"),
+        (np.zeros((0, 2), dtype=int), "N >= 1"),
+        ([(0.5, 0.0)], "integer"),
+    ],
+)
+def test_rejects_malformed_paths(cells, match):
+    drone = DroneSpec(radius_m=0.5)
+    inf = _inflated(np.zeros((4, 4), dtype=bool), drone, 0.5, "uniform")
+    with pytest.raises(ValueError, match=match):
+        reduce_path(inf, cells)
+
+
+def test_rejects_jump_points_off_the_path():
+    drone = DroneSpec(radius_m=0.5)
+    inf = _inflated(np.zeros((4, 4), dtype=bool), drone, 0.5, "uniform")
+    with pytest.raises(ValueError, match="jump point"):
+        reduce_path(inf, [(0, 0), (1, 0)], jump_points=[(3, 3)])
+
+
+def test_long_maze_path_reduces_quickly(movingai_dir):
+    from planner.movingai import read_movingai_map
+
+    grid = read_movingai_map(movingai_dir / "maze512-8-0.map")
+    drone = DroneSpec(radius_m=1.0, safety_margin_m=1.5)
+    inf = _inflated(grid.blocked, drone, drone.radius_m, "obstacle")
+    free = np.argwhere(inf.traversable)
+    start = (int(free[0][1]), int(free[0][0]))
+    goal = (int(free[-1][1]), int(free[-1][0]))
+    found = jps_search(inf.traversable, start, goal)
+    assert found is not None and len(found.cells) > 1000
+    reduce_path(inf, found.cells[:50], None)  # compile
+    import time
+
+    t0 = time.perf_counter()
+    red = reduce_path(inf, found.cells, found.jump_points)
+    elapsed = time.perf_counter() - t0
+    _check_guarantees(inf, found.cells, red)
+    assert elapsed < 1.0
+    assert red.length_m < red.grid_length_m
