@@ -22,7 +22,9 @@ Tree::
     │   ├── MissionDenied                 14 MAV_MISSION_DENIED
     │   └── MissionCancelledByVehicle     15 MAV_MISSION_OPERATION_CANCELLED
     ├── CommandRejected                   COMMAND_ACK error: command, MAV_RESULT code/name
-    └── VerificationError(ValueError)     readback differs: seq, field, sent, read
+    ├── VerificationError(ValueError)     readback differs: seq, field, sent, read
+    └── FlightCheckError                  a simulated flight did not finish, or flew closer to an
+                                          obstacle than the drone radius: clearance, radius, where
 
 `mission_error_for` is the one place a ``MAV_MISSION_RESULT`` becomes an exception.
 """
@@ -35,6 +37,7 @@ __all__ = [
     "BridgeError",
     "BridgeValueError",
     "CommandRejected",
+    "FlightCheckError",
     "InvalidMissionItem",
     "InvalidParamError",
     "InvalidSequenceError",
@@ -460,4 +463,35 @@ class VerificationError(BridgeError, ValueError):
         self.sent = sent
         self.read = read
         self.mismatches = tuple(mismatches)
+        super().__init__(message)
+
+
+class FlightCheckError(BridgeError):
+    """A simulated flight failed its check: it did not finish, or came too close to an obstacle.
+
+    Attributes
+    ----------
+    reason : str
+        ``"clearance"`` (flown clearance below the drone radius) or ``"unfinished"``.
+    clearance_m : float or None
+        Minimum flown clearance to the real obstacles.
+    radius_m : float or None
+        The drone radius it is compared with.
+    at_xy : tuple[float, float] or None
+        Fractional cell where the minimum occurred.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        reason: str,
+        clearance_m: float | None = None,
+        radius_m: float | None = None,
+        at_xy: tuple[float, float] | None = None,
+    ) -> None:
+        self.reason = reason
+        self.clearance_m = clearance_m
+        self.radius_m = radius_m
+        self.at_xy = at_xy
         super().__init__(message)
