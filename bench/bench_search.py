@@ -1,0 +1,572 @@
+"""Search speed: our JPS and A* against pyastar2d, python-pathfinding, networkx and tcod.
+
+For every MovingAI map in ``tests/data/movingai`` it times the 30 queries at
+``numpy.linspace(0, n - 1, 30).round()`` of the map's ``.scen`` (the subset the reference
+C++ numbers below were measured on) plus ``--queries`` more spread over all buckets, and
+checks every peer's path against the ``.scen`` optimum (octile length of the path the peer
+returned; a peer that cuts corners or prices a diagonal step at 1 solves an easier problem
+and the table says so).
+
+Each query is run ``--repeat`` times and its best time kept (the machine is shared; the
+minimum is the least noisy estimate of the cost of the code), then the median over queries
+is reported. JIT warm-up and ``import planner`` are timed in fresh subprocesses.
+
+Usage::
+
+    python bench/bench_search.py                 # full run, writes bench/results/search.{json,md}
+    python bench/bench_search.py --quick --out /tmp/b   # 1 map, 3 queries: checks the script works
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+MOVINGAI = REPO / "tests" / "data" / "movingai"
+RESULTS = REPO / "bench" / "results"
+sys.path.insert(0, str(REPO))
+
+from planner.astar import astar_search  # noqa: E402
+from planner.jps import JumpPointSearch  # noqa: E402
+from planner.movingai import read_movingai_map, read_scenarios  # noqa: E402
+
+SQRT2 = math.sqrt(2.0)
+
+# Warthog v0.5.1 JPS (C++), median ms per query on the 30-query subset, a machine of this kind.
+WARTHOG_MS = {
+    "den312d": 0.0043,
+    "lak303d": 0.036,
+    "32room_000": 0.051,
+    "random512-10-0": 0.24,
+    "maze512-8-0": 0.29,
+    "BigGameHunters": 0.028,
+    "Berlin_0_512": 0.028,
+    "Boston_0_1024": 0.050,
+}
+
+PROBLEM = {
+    "jps": "same (octile, no corner cutting)",
+    "astar": "same",
+    "pyastar2d": "EASIER: diagonal step costs 1 (Chebyshev) and corners may be cut",
+    "pathfinding": "same (DiagonalMovement.only_when_no_obstacle, octile)",
+    "networkx": "same (grid graph, octile weights, no corner cutting)",
+    "tcod": "EASIER: tcod.path.AStar cuts corners (even between two blocked cells)",
+    "tcod_graph": "same up to integer costs (70000 / 98995 per step)",
+}
+
+
+# --- machine and environment ------------------------------------------------------------
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+
+    info = {
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu": cpu,
+        "cpu_count": os.cpu_count(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+    }
+    with contextlib.suppress(OSError):
+        info["loadavg"] = list(os.getloadavg())
+    return info
+
+
+def warmup_times(quick: bool = False) -> dict:
+    """``import planner``, and the first JPS call (numba cache load, and compile from
+    scratch with an empty cache), each in a fresh interpreter."""
+    code = (
+        "import time, json\n"
+        "t0 = time.perf_counter()\n"
+        "import planner\n"
+        "t1 = time.perf_counter()\n"
+        "import numpy as np\n"
+        "from planner.jps import JumpPointSearch\n"
+        "t2 = time.perf_counter()\n"
+        "e = JumpPointSearch(np.ones((4, 4), dtype=bool))\n"
+        "e.search((0, 0), (3, 3))\n"
+        "t3 = time.perf_counter()\n"
+        "e.search((0, 0), (3, 2))\n"
+        "t4 = time.perf_counter()\n"
+        "print(json.dumps({'import_planner_s': t1 - t0, 'import_jps_s': t2 - t1,"
+        " 'first_search_s': t3 - t2, 'second_search_s': t4 - t3}))\n"
+    )
+    out = {}
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    cached = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    )
+    out["cached"] = json.loads(cached.stdout.strip().splitlines()[-1])
+    if quick:
+        return out
+    with tempfile.TemporaryDirectory() as cache:
+        cold = subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            env=dict(env, NUMBA_CACHE_DIR=cache),
+            check=True,
+        )
+    out["cold_compile"] = json.loads(cold.stdout.strip().splitlines()[-1])
+    return out
+
+
+# --- queries and path checks --------------------------------------------------------------
+
+
+def pick_queries(n: int, extra: int) -> tuple[np.ndarray, np.ndarray]:
+    """The 30-query subset and `extra` more spread over the file (the file is sorted by
+    bucket, so evenly spaced indices cover every bucket)."""
+    subset = np.unique(np.linspace(0, n - 1, 30).round().astype(int))
+    if extra <= 0:
+        return subset, np.empty(0, dtype=int)
+    more = np.unique(np.linspace(0, n - 1, extra + 2)[1:-1].round().astype(int))
+    more = np.setdiff1d(more, subset)
+    return subset, more
+
+
+def octile_length(cells_xy: np.ndarray) -> float:
+    steps = np.abs(np.diff(cells_xy, axis=0))
+    diagonal = int(np.count_nonzero((steps != 0).all(axis=1)))
+    return (len(steps) - diagonal) + SQRT2 * diagonal
+
+
+def cuts_corner(traversable: np.ndarray, cells_xy: np.ndarray) -> bool:
+    steps = np.diff(cells_xy, axis=0)
+    diagonal = (steps != 0).all(axis=1)
+    c = cells_xy[:-1][diagonal]
+    s = steps[diagonal]
+    ok = traversable[c[:, 1], c[:, 0] + s[:, 0]] & traversable[c[:, 1] + s[:, 1], c[:, 0]]
+    return not bool(ok.all())
+
+
+def time_query(fn: Callable, start, goal, repeat: int) -> tuple[float, object]:
+    best = math.inf
+    result = None
+    for _ in range(repeat):
+        t0 = time.perf_counter_ns()
+        result = fn(start, goal)
+        t1 = time.perf_counter_ns()
+        best = min(best, (t1 - t0) / 1e6)
+    return best, result
+
+
+# --- the solvers ----------------------------------------------------------------------------
+# Each factory gets the map once (setup outside the timing) and returns query(start, goal)
+# -> path as (N, 2) int (x, y) cells, or None.
+
+
+def make_jps(traversable):
+    engine = JumpPointSearch(traversable)
+
+    def query(start, goal):
+        r = engine.search(start, goal)
+        return None if r is None else r.cells
+
+    return query, engine
+
+
+def make_astar(traversable):
+    def query(start, goal):
+        r = astar_search(traversable, start, goal)
+        return None if r is None else r.cells
+
+    return query, None
+
+
+def make_pyastar2d(traversable):
+    import pyastar2d
+    import pyastar2d.astar as core
+
+    weights = np.where(traversable, 1.0, np.inf).astype(np.float32)
+    flat = np.ascontiguousarray(weights.ravel())
+    h, w = traversable.shape
+
+    # The C++ core directly: the public astar_path also runs weights.min() and flatten() on
+    # every call (O(cells) each), which we time separately as "pyastar2d_api".
+    def query(start, goal):
+        p = core.astar(flat, h, w, start[1] * w + start[0], goal[1] * w + goal[0], True, 0)
+        return None if p is None else p[:, ::-1]
+
+    def api(start, goal):
+        p = pyastar2d.astar_path(weights, (start[1], start[0]), (goal[1], goal[0]), True)
+        return None if p is None else p[:, ::-1]
+
+    return query, api
+
+
+def make_pathfinding(traversable):
+    from pathfinding.core.diagonal_movement import DiagonalMovement
+    from pathfinding.core.grid import Grid
+    from pathfinding.finder.a_star import AStarFinder
+
+    grid = Grid(matrix=traversable.astype(np.int8).tolist())
+    finder = AStarFinder(diagonal_movement=DiagonalMovement.only_when_no_obstacle)
+
+    def query(start, goal):
+        # cleanup() resets the per-node search state the library keeps on the grid; it is
+        # part of every query's cost for a user of the library.
+        grid.cleanup()
+        path, _ = finder.find_path(grid.node(*start), grid.node(*goal), grid)
+        if not path:
+            return None
+        return np.array([(n.x, n.y) for n in path], dtype=np.int64)
+
+    return query, None
+
+
+def make_networkx(traversable):
+    import networkx as nx
+
+    graph = nx.Graph()
+    ys, xs = np.nonzero(traversable)
+    graph.add_nodes_from(zip(xs.tolist(), ys.tolist(), strict=True))
+    t = traversable
+    # Straight edges E and S, diagonal edges SE and SW with both orthogonal cells free.
+    east = t[:, :-1] & t[:, 1:]
+    south = t[:-1, :] & t[1:, :]
+    se = t[:-1, :-1] & t[1:, 1:] & t[:-1, 1:] & t[1:, :-1]
+    sw = t[:-1, 1:] & t[1:, :-1] & t[:-1, :-1] & t[1:, 1:]
+    for mask, (dx, dy), cost in (
+        (east, (1, 0), 1.0),
+        (south, (0, 1), 1.0),
+        (se, (1, 1), SQRT2),
+        (sw, (-1, 1), SQRT2),
+    ):
+        yy, xx = np.nonzero(mask)
+        if dx < 0:
+            xx = xx + 1
+        graph.add_weighted_edges_from(
+            ((a, b), (a + dx, b + dy), cost) for a, b in zip(xx.tolist(), yy.tolist(), strict=True)
+        )
+
+    def octile(a, b):
+        dx = abs(a[0] - b[0])
+        dy = abs(a[1] - b[1])
+        return max(dx, dy) + (SQRT2 - 1) * min(dx, dy)
+
+    def query(start, goal):
+        try:
+            path = nx.astar_path(graph, tuple(start), tuple(goal), heuristic=octile)
+        except nx.NetworkXNoPath:
+            return None
+        return np.array(path, dtype=np.int64)
+
+    return query, None
+
+
+def make_tcod(traversable):
+    import tcod.path
+
+    # Classic libtcod A*: cost array indexed [row, col], get_path takes (row, col) pairs.
+    astar = tcod.path.AStar(traversable.astype(np.int8), diagonal=SQRT2)
+
+    def query(start, goal):
+        path = astar.get_path(start[1], start[0], goal[1], goal[0])
+        if not path and start != goal:
+            return None
+        return np.array([(start[1], start[0]), *path], dtype=np.int64)[:, ::-1]
+
+    return query, None
+
+
+def make_tcod_graph(traversable):
+    import tcod.path
+
+    # tcod's general graph with our rules: each diagonal edge conditioned on both
+    # orthogonal cells being free (no corner cutting), integer costs 70000 / 98995.
+    h, w = traversable.shape
+    cost = traversable.astype(np.int8)
+    graph = tcod.path.CustomGraph((h, w))
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        graph.add_edge((dy, dx), 70000, cost=cost)
+    padded = np.zeros((h + 2, w + 2), dtype=bool)
+    padded[1:-1, 1:-1] = traversable
+    for dy, dx in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+        cond = padded[1 + dy : h + 1 + dy, 1 : w + 1] & padded[1 : h + 1, 1 + dx : w + 1 + dx]
+        graph.add_edge((dy, dx), 98995, cost=cost, condition=cond.astype(np.int8))
+    graph.set_heuristic(cardinal=70000, diagonal=98995)
+    finder = tcod.path.Pathfinder(graph)
+
+    def query(start, goal):
+        finder.clear()
+        finder.add_root((start[1], start[0]))
+        path = finder.path_to((goal[1], goal[0]))
+        if len(path) == 0 or tuple(path[-1]) != (goal[1], goal[0]):
+            return None
+        return np.asarray(path, dtype=np.int64)[:, ::-1]
+
+    return query, None
+
+
+SOLVERS = {
+    "jps": make_jps,
+    "astar": make_astar,
+    "pyastar2d": make_pyastar2d,
+    "pathfinding": make_pathfinding,
+    "networkx": make_networkx,
+    "tcod": make_tcod,
+    "tcod_graph": make_tcod_graph,
+}
+# Pure-Python peers get fewer queries (spread the same way).
+SLOW = {"pathfinding", "networkx"}
+
+
+def run_map(name: str, args, progress) -> dict:
+    grid = read_movingai_map(MOVINGAI / f"{name}.map")
+    scenarios = read_scenarios(MOVINGAI / f"{name}.map.scen")
+    traversable = ~grid.blocked
+    subset, more = pick_queries(len(scenarios), args.queries)
+    if args.quick:
+        subset, more = subset[:: max(1, len(subset) // 3)][:3], more[:0]
+    everything = np.concatenate([subset, more])
+    out = {
+        "map": name,
+        "shape": [grid.height, grid.width],
+        "queries_subset": len(subset),
+        "queries_total": len(everything),
+        "solvers": {},
+    }
+    for solver in args.solvers:
+        try:
+            query, extra = SOLVERS[solver](traversable)
+        except ImportError as exc:
+            out["solvers"][solver] = {"error": f"import failed: {exc}"}
+            progress.update(1)
+            continue
+        picks = everything
+        if solver in SLOW:
+            step = max(1, math.ceil(len(everything) / args.slow_queries))
+            picks = np.concatenate([subset[:: max(1, math.ceil(len(subset) / 10))], more[::step]])
+            picks = np.unique(picks)[: args.slow_queries]
+        repeat = 1 if solver in SLOW or solver == "astar" else args.repeat
+        # One untimed call so a JIT or cache load is not billed to the first query.
+        s0 = scenarios[int(picks[0])]
+        query(s0.start, s0.goal)
+        times, matched, corner, easier_shorter, subset_times = [], 0, 0, 0, []
+        for i in picks:
+            s = scenarios[int(i)]
+            ms, cells = time_query(query, s.start, s.goal, repeat)
+            times.append(ms)
+            if i in subset:
+                subset_times.append(ms)
+            if cells is None:
+                continue
+            length = octile_length(cells)
+            if abs(length - s.optimal_length) <= s.optimal_length_tolerance:
+                matched += 1
+            elif length < s.optimal_length:
+                easier_shorter += 1
+            if cuts_corner(traversable, cells):
+                corner += 1
+        row = {
+            "queries": len(picks),
+            "median_ms": float(np.median(times)),
+            "median_ms_subset30": float(np.median(subset_times)) if subset_times else None,
+            "mean_ms": float(np.mean(times)),
+            "optimal_paths": matched,
+            "shorter_than_optimum": easier_shorter,
+            "paths_cutting_corners": corner,
+            "problem": PROBLEM[solver],
+        }
+        if solver == "jps" and extra is not None:
+            row["engine_build_ms"] = build_ms(lambda: JumpPointSearch(traversable))
+            row["expansions_median"] = float(
+                np.median(
+                    [
+                        extra.search(scenarios[int(i)].start, scenarios[int(i)].goal).expansions
+                        for i in picks
+                    ]
+                )
+            )
+        if solver == "pyastar2d" and extra is not None:
+            api_times = [
+                time_query(extra, scenarios[int(i)].start, scenarios[int(i)].goal, 1)[0]
+                for i in subset
+            ]
+            row["api_median_ms_subset30"] = float(np.median(api_times))
+        out["solvers"][solver] = row
+        progress.update(1)
+    jps = out["solvers"].get("jps", {})
+    for solver, row in out["solvers"].items():
+        if solver != "jps" and "median_ms" in row and "median_ms" in jps:
+            peer = row["median_ms"]
+            row["ours_over_peer"] = jps["median_ms"] / peer if peer else None
+    if name in WARTHOG_MS and jps.get("median_ms_subset30"):
+        out["warthog_ms_subset30"] = WARTHOG_MS[name]
+        out["ours_over_warthog"] = jps["median_ms_subset30"] / WARTHOG_MS[name]
+    return out
+
+
+def build_ms(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return (time.perf_counter() - t0) * 1e3
+
+
+# --- output -----------------------------------------------------------------------------------
+
+
+def write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def fmt(value, digits=4) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}" if value < 1000 else f"{value:.0f}"
+    return str(value)
+
+
+def markdown(report: dict) -> str:
+    m = report["machine"]
+    lines = [
+        f"# Search benchmark ({report['date']})",
+        "",
+        f"Machine: {m['cpu']} x{m['cpu_count']}, {m['platform']}, Python {m['python']}, "
+        f"numpy {m['numpy']}, numba {m['numba']}, load average {m.get('loadavg')}.",
+        f"Queries: the 30 at linspace(0, n-1, 30) plus {report['args']['queries']} spread over "
+        f"the buckets; best of {report['args']['repeat']} runs per query, median over queries "
+        f"(pure-Python peers: up to {report['args']['slow_queries']} queries, 1 run).",
+        "",
+        "## JPS vs the C++ reference (median ms on the 30-query subset)",
+        "",
+        "| map | size | ours (30) | Warthog C++ | ours / Warthog | ours (all) | JPS expansions"
+        " (median) | engine build ms |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in report["maps"]:
+        j = r["solvers"].get("jps", {})
+        lines.append(
+            f"| {r['map']} | {r['shape'][1]}x{r['shape'][0]} | {fmt(j.get('median_ms_subset30'))}"
+            f" | {fmt(r.get('warthog_ms_subset30'))} | {fmt(r.get('ours_over_warthog'), 3)}"
+            f" | {fmt(j.get('median_ms'))} | {fmt(j.get('expansions_median'))}"
+            f" | {fmt(j.get('engine_build_ms'), 3)} |"
+        )
+    lines += [
+        "",
+        "## Peers (median ms per query over the same queries; ratio = ours / peer)",
+        "",
+        "| map | solver | queries | median ms | ours / peer | optimal paths | corner cuts"
+        " | shorter than optimum |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in report["maps"]:
+        for solver, row in r["solvers"].items():
+            if "error" in row:
+                lines.append(f"| {r['map']} | {solver} | - | {row['error']} | | | | |")
+                continue
+            lines.append(
+                f"| {r['map']} | {solver} | {row['queries']} | {fmt(row['median_ms'])}"
+                f" | {fmt(row.get('ours_over_peer'), 3)} | {row['optimal_paths']}/{row['queries']}"
+                f" | {row['paths_cutting_corners']} | {row['shorter_than_optimum']} |"
+            )
+    lines += ["", "Problem each solver solves:", ""]
+    lines += [f"- `{k}`: {v}" for k, v in PROBLEM.items() if k in report["args"]["solvers"]]
+    api = [
+        (r["map"], r["solvers"]["pyastar2d"].get("api_median_ms_subset30"))
+        for r in report["maps"]
+        if "api_median_ms_subset30" in r["solvers"].get("pyastar2d", {})
+    ]
+    if api:
+        lines += [
+            "",
+            "pyastar2d rows time its C++ core; the public `astar_path` adds an O(cells) "
+            "`weights.min()` and `flatten()` per call: median ms on the subset "
+            + ", ".join(f"{n} {fmt(v)}" for n, v in api)
+            + ".",
+        ]
+    if "warmup" in report:
+        w = report["warmup"]
+        lines += [
+            "",
+            "## Start-up (fresh interpreter)",
+            "",
+            "| | import planner s | import planner.jps s | first search s | second search s |",
+            "|---|---|---|---|---|",
+        ]
+        for key, v in w.items():
+            lines.append(
+                f"| {key} | {fmt(v['import_planner_s'], 3)} | {fmt(v['import_jps_s'], 3)}"
+                f" | {fmt(v['first_search_s'], 3)} | {fmt(v['second_search_s'], 3)} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--queries", type=int, default=170, help="queries beyond the 30")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per query (best kept)")
+    parser.add_argument("--slow-queries", type=int, default=10, help="cap for pure-Python peers")
+    parser.add_argument("--maps", nargs="*", help="map names (default: all in tests/data)")
+    parser.add_argument("--solvers", nargs="*", default=list(SOLVERS), choices=list(SOLVERS))
+    parser.add_argument("--quick", action="store_true", help="1 map, 3 queries: a smoke test")
+    parser.add_argument("--out", type=Path, default=RESULTS, help="output directory")
+    parser.add_argument("--no-warmup", action="store_true", help="skip the start-up timings")
+    args = parser.parse_args(argv)
+    from tqdm import tqdm
+
+    maps = args.maps or sorted(p.stem for p in MOVINGAI.glob("*.map"))
+    if args.quick:
+        maps = maps[:1] if args.maps else ["den312d"]
+        args.queries = 0
+        args.repeat = 1
+    report = {
+        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "machine": machine(),
+        "args": {
+            "queries": args.queries,
+            "repeat": args.repeat,
+            "slow_queries": args.slow_queries,
+            "solvers": args.solvers,
+            "quick": args.quick,
+        },
+        "maps": [],
+    }
+    with tqdm(total=len(maps) * len(args.solvers), desc="search bench", unit="run") as bar:
+        for name in maps:
+            bar.set_postfix_str(name)
+            report["maps"].append(run_map(name, args, bar))
+    if not args.no_warmup:
+        report["warmup"] = warmup_times(quick=args.quick)
+    name = "search-quick" if args.quick else "search"
+    write_atomic(args.out / f"{name}.json", json.dumps(report, indent=2) + "\n")
+    write_atomic(args.out / f"{name}.md", markdown(report))
+    sys.stdout.write(markdown(report))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
