@@ -1,29 +1,50 @@
-"""Obstacle inflation: one Euclidean distance transform, then a per-cell clearance threshold.
+"""Obstacle inflation: one exact distance transform, then a per-cell clearance threshold.
 
-Modes (D = r + m, k = inflation coefficient, a cell is traversable iff its centre's clearance
-is >= required_m[y, x] = k * D, and never below r):
+Modes (D = r + m, k = inflation coefficient, a cell is traversable iff it is free, its
+centre's clearance is >= required_m[y, x] = k * D, and - except for ``none`` - >= r):
 
-- ``none``     : plain grid, every free cell traversable (the JPS baseline).
+- ``none``     : plain grid, every free cell traversable (the JPS baseline), required 0.
 - ``uniform``  : k = 1 everywhere (costmap-style); may close passages the drone fits through.
 - ``obstacle`` : the paper: one k_i per obstacle (8-connected blocked component), the largest
-                 in [r/D, 1] that closes no passage open at k = r/D.
-- ``local``    : ours: k varies along free space; full D away from narrow passages, the
-                 passage's centre line kept open inside them.
+                 in [r/D, 1] that closes no passage open at k = r/D. A cell's requirement is
+                 k of its *nearest* obstacle times D.
+- ``local``    : ours: k varies along free space. Full D wherever the clearance allows it
+                 (the core), and through every narrower passage the drone fits, only its
+                 widest line (the centre line) opened, at the passage's own bottleneck
+                 clearance. One doorway does not strip the margin off the whole wall.
 
-TODO(planner-core): implement `inflate`.
+Guarantees (tested): for ``obstacle`` and ``local``, the traversable cells of every
+4-connected component of {clearance >= r} are non-empty and 4-connected (so no route the
+drone physically fits is lost); no mode but ``none`` has a traversable cell with
+clearance < r.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
+from planner._graph import descending_order, merge_tree_open
+from planner.distance import EDGES, ClearanceField, clearance_field
 from planner.grid import DroneSpec, OccupancyGrid
 
 __all__ = ["MODES", "InflatedGrid", "inflate"]
 
 MODES = ("none", "uniform", "obstacle", "local")
+
+# The paper's repair loop converges in one or two rounds on real maps; past this many the
+# obstacles still involved drop straight to r/D, which connects by construction.
+_MAX_REPAIR_ROUNDS = 8
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.ascontiguousarray(array)
+    array.setflags(write=False)
+    return array
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,20 +62,26 @@ class InflatedGrid:
     edge : str
         ``"open"`` (map edge is not an obstacle) or ``"wall"``.
     clearance_m : ndarray of float64
-        Clearance of each cell centre: distance to the nearest point of a blocked cell's
-        square (0 on blocked cells).
+        Clearance of each cell centre: exact distance to the nearest point of a blocked
+        cell's square (0 on blocked cells; ``inf`` on a map without obstacles and an open
+        edge). See `planner.distance`.
     required_m : ndarray of float64
         Clearance required at each cell centre (k * D for that cell; 0 for mode ``none``).
     traversable : ndarray of bool
         ``clearance_m >= required_m`` and not blocked (and, except for ``none``, clearance >= r).
     coefficient : ndarray of float64
-        The coefficient k in force at each free cell (``required_m / D``; 1 where D is 0).
+        The coefficient k in force at each cell (``required_m / D``; 1 where D is 0).
     obstacle_labels : ndarray of int32
         0 on free cells, 1..n for the n obstacles (8-connected blocked components).
     obstacle_coefficients : ndarray of float64, shape (n + 1,)
         k_i per obstacle label (index 0 unused); for modes other than ``obstacle`` it holds
-        the mode's effective value (1 for ``uniform``, the smallest k used near that
-        obstacle for ``local``).
+        the mode's effective value (0 for ``none``, 1 for ``uniform``, the smallest k used
+        on a traversable cell whose nearest obstacle it is for ``local``).
+    body_fits : ndarray of bool
+        The physical free space: free cells with clearance >= r (k = r/D).
+    edge_coefficient : float
+        Under ``edge="wall"`` the map's outside is one more obstacle; its coefficient
+        (same meaning as `obstacle_coefficients`). NaN for ``edge="open"``.
     """
 
     grid: OccupancyGrid
@@ -67,10 +94,243 @@ class InflatedGrid:
     coefficient: np.ndarray
     obstacle_labels: np.ndarray
     obstacle_coefficients: np.ndarray
+    body_fits: np.ndarray
+    edge_coefficient: float = math.nan
+
+    @property
+    def resolution_m(self) -> float:
+        """Cell side in metres (that of `grid`)."""
+        return self.grid.resolution_m
 
 
 def inflate(
     grid: OccupancyGrid, drone: DroneSpec, mode: str = "local", edge: str = "open"
 ) -> InflatedGrid:
-    """Inflate the obstacles of `grid` by the drone's size."""
-    raise NotImplementedError("planner-core: inflate")
+    """Inflate the obstacles of `grid` by the drone's size.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    drone : DroneSpec
+        Radius r and safety margin m; D = r + m.
+    mode : {"local", "obstacle", "uniform", "none"}
+        How the required clearance is chosen (see the module docstring).
+    edge : {"open", "wall"}
+        ``"open"``: the map edge is not an obstacle (inflation never extends past it).
+        ``"wall"``: everything outside the map counts as blocked.
+
+    Returns
+    -------
+    InflatedGrid
+
+    Raises
+    ------
+    ValueError
+        Unknown `mode` or `edge`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from planner.grid import OccupancyGrid, DroneSpec
+    >>> b = np.zeros((5, 9), dtype=bool); b[:, 4] = True; b[2, 4] = False  # wall, one gap
+    >>> g = inflate(OccupancyGrid(blocked=b), DroneSpec(radius_m=0.4, safety_margin_m=1.0))
+    >>> bool(g.traversable[2, 4]), bool(g.traversable[0, 1])  # the doorway stays open
+    (True, True)
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if edge not in EDGES:
+        raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
+    free = ~grid.blocked
+    need_nearest = mode in ("obstacle", "local")
+    field = clearance_field(grid.blocked, grid.resolution_m, edge, nearest=need_nearest)
+    clearance = field.clearance_m
+    r = float(drone.radius_m)
+    d = drone.inflation_m
+    body_fits = free & (clearance >= r)
+    labels, n = ndimage.label(grid.blocked, structure=_EIGHT)
+    labels = labels.astype(np.int32, copy=False)
+    edge_k = math.nan
+    if mode == "none":
+        required = np.zeros(grid.shape)
+        traversable = free.copy()
+        coefficient = np.zeros(grid.shape) if d > 0 else np.ones(grid.shape)
+        obstacle_k = np.zeros(n + 1)
+        if edge == "wall":
+            edge_k = 0.0
+    elif mode == "uniform":
+        required = np.full(grid.shape, d)
+        traversable = body_fits & (clearance >= d)
+        coefficient = np.ones(grid.shape)
+        obstacle_k = np.ones(n + 1)
+        if edge == "wall":
+            edge_k = 1.0
+    elif mode == "obstacle":
+        required, obstacle_k = _obstacle_mode(field, labels, n, free, body_fits, drone)
+        traversable = body_fits & (clearance >= required)
+        coefficient = required / d if d > 0 else np.ones(grid.shape)
+    else:
+        required, traversable, obstacle_k = _local_mode(field, labels, n, body_fits, drone)
+        coefficient = required / d if d > 0 else np.ones(grid.shape)
+    if mode in ("obstacle", "local"):
+        # Slot n + 1 is the outside of the map (only ever nearest under edge="wall").
+        if edge == "wall":
+            edge_k = float(obstacle_k[n + 1])
+        obstacle_k = obstacle_k[: n + 1]
+    obstacle_k = obstacle_k.astype(np.float64, copy=True)
+    return InflatedGrid(
+        grid=grid,
+        drone=drone,
+        mode=mode,
+        edge=edge,
+        clearance_m=clearance,
+        required_m=_readonly(required),
+        traversable=_readonly(traversable),
+        coefficient=_readonly(coefficient),
+        obstacle_labels=_readonly(labels),
+        obstacle_coefficients=_readonly(obstacle_k),
+        body_fits=_readonly(body_fits),
+        edge_coefficient=edge_k,
+    )
+
+
+def _nearest_label(field: ClearanceField, labels: np.ndarray, n: int) -> np.ndarray:
+    """Label of each cell's nearest obstacle: 1..n, n + 1 for the outside wall, 0 for none."""
+    return _nearest_label_at(field, labels, n, None).reshape(labels.shape)
+
+
+def _nearest_label_at(field, labels, n, idx):
+    """`_nearest_label` at flat indices `idx` only (all cells when None)."""
+    near_x = field.nearest_x.ravel()
+    near_y = field.nearest_y.ravel()
+    if idx is not None:
+        near_x = near_x[idx]
+        near_y = near_y[idx]
+    height, width = labels.shape
+    inside = (near_x >= 0) & (near_x < width) & (near_y >= 0) & (near_y < height)
+    out = np.where(near_x == -2, 0, n + 1).astype(np.int32)
+    out[inside] = labels[near_y[inside], near_x[inside]]
+    return out
+
+
+def _ordered(key: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Flat indices of `mask` cells, clearest first."""
+    flat_key = key.ravel()
+    flat_mask = mask.ravel()
+    order, ok = descending_order(flat_key, flat_mask)
+    if ok:
+        return order
+    idx = np.flatnonzero(flat_mask)
+    return idx[np.argsort(-flat_key[idx].astype(np.int64), kind="stable")]
+
+
+def _open(field, seed, band, loops, base):
+    """Run the merge tree; returns (traversable, required-or-base), both 2-D."""
+    height, width = seed.shape
+    order = _ordered(field.key, band)
+    trav, required = merge_tree_open(
+        width, height, field.clearance_m.ravel(), seed.ravel(), order, loops, base
+    )
+    return trav.reshape(seed.shape), required.reshape(seed.shape)
+
+
+def _local_mode(field, labels, n, body_fits, drone):
+    clearance = field.clearance_m
+    d = drone.inflation_m
+    core = body_fits & (clearance >= d)
+    band = body_fits & ~core
+    # The passage's own bottleneck is what an opened cell is held to; it is never below r,
+    # since every opened cell is in body_fits. Everything else needs the full D.
+    traversable, required = _open(field, core, band, loops=True, base=d)
+    obstacle_k = np.ones(n + 2)
+    if d > 0:
+        idx = np.flatnonzero(traversable & band)
+        if idx.size:
+            near = _nearest_label_at(field, labels, n, idx)
+            np.minimum.at(obstacle_k, near, required.ravel()[idx] / d)
+    return required, traversable, obstacle_k
+
+
+def _passage_pairs(clearance, near, free, count):
+    """Narrowest point of the shared Voronoi boundary of every pair of obstacles.
+
+    Returns the pair labels ``(i, j)`` and ``h_ij``: for 4-adjacent free cells whose nearest
+    obstacles differ, the boundary runs between them. A route through the passage between
+    i and j follows that boundary and may use either cell of each such pair, so the pair
+    offers the larger of the two clearances; h_ij is the minimum of that along the whole
+    shared boundary (its narrowest point). Where this misjudges a passage (a boundary in
+    several pieces), the connectivity check and repair in `_obstacle_mode` correct it.
+    """
+    codes = []
+    values = []
+    for a_sl, b_sl in (
+        ((slice(None), slice(None, -1)), (slice(None), slice(1, None))),
+        ((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
+    ):
+        la = near[a_sl]
+        lb = near[b_sl]
+        edge = free[a_sl] & free[b_sl] & (la != lb) & (la > 0) & (lb > 0)
+        i = np.minimum(la[edge], lb[edge]).astype(np.int64)
+        j = np.maximum(la[edge], lb[edge]).astype(np.int64)
+        codes.append(i * count + j)
+        values.append(np.maximum(clearance[a_sl][edge], clearance[b_sl][edge]))
+    code = np.concatenate(codes)
+    value = np.concatenate(values)
+    if code.size == 0:
+        empty = np.empty(0, dtype=np.int64)
+        return empty, empty, np.empty(0)
+    order = np.argsort(code, kind="stable")
+    code = code[order]
+    value = value[order]
+    starts = np.flatnonzero(np.r_[True, code[1:] != code[:-1]])
+    h = np.minimum.reduceat(value, starts)
+    pair = code[starts]
+    return pair // count, pair % count, h
+
+
+def _obstacle_mode(field, labels, n, free, body_fits, drone):
+    clearance = field.clearance_m
+    r = float(drone.radius_m)
+    d = drone.inflation_m
+    count = n + 2  # labels 0 (none), 1..n, n + 1 (outside wall)
+    k = np.ones(count)
+    if d == 0:
+        return np.zeros(clearance.shape), k
+    k_min = drone.min_coefficient
+    near = _nearest_label(field, labels, n)
+    # Section 3 of the paper: each obstacle's coefficient is capped by every physically
+    # open passage (h_ij >= r) on its Voronoi boundary, so that passage keeps a centre line.
+    li, lj, h = _passage_pairs(clearance, near, free, count)
+    open_pair = h >= r
+    np.minimum.at(k, li[open_pair], h[open_pair] / d)
+    np.minimum.at(k, lj[open_pair], h[open_pair] / d)
+    np.maximum(k, k_min, out=k)
+
+    def requirement():
+        # max(., r): k_min * D can round a hair below r.
+        return np.maximum(k[near] * d, r)
+
+    required = requirement()
+    # Verify against k = r/D and repair: the merge tree without loop opening opens cells
+    # exactly where a component of body_fits holds several traversable pieces (or none).
+    rounds = 0
+    while True:
+        traversable = body_fits & (clearance >= required)
+        band = body_fits & ~traversable
+        reconnected, opened = _open(field, traversable, band, loops=False, base=np.inf)
+        fix = reconnected & band
+        if not fix.any():
+            break
+        rounds += 1
+        if rounds <= _MAX_REPAIR_ROUNDS:
+            # Lower the coefficient of the obstacle nearest to each cell that reconnects
+            # the component to that cell's passage bottleneck: the widest path opens.
+            np.minimum.at(k, near[fix], opened[fix] / d)
+            np.maximum(k, k_min, out=k)
+        else:
+            # Each such round drops at least one more obstacle to r/D (a fix cell is never
+            # next to an obstacle already at r/D), so this ends within n rounds.
+            k[np.unique(near[fix])] = k_min
+        required = requirement()
+    k[0] = 1.0
+    return required, k

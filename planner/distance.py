@@ -1,0 +1,234 @@
+"""Clearance field: the exact distance from every cell centre to the nearest blocked square.
+
+This is the one distance transform the inflation modes threshold (scikit-image / nav2
+style: the transform is its own function, the modes only decide thresholds).
+
+Why not ``scipy.ndimage.distance_transform_edt``: it measures centre-to-centre distances.
+The drone cares about the distance to the nearest *point* of an obstacle square, and the
+nearest square is not always the one with the nearest centre (offsets (7, 0) vs (5, 5): the
+centre at (7, 0) is nearer, the square at (5, 5) is nearer). Correcting scipy's answer from
+its nearest-centre indices leaves errors of up to ~0.2 cell in the unsafe direction. So we
+compute the exact field directly with the same separable lower-envelope algorithm scipy
+uses (Felzenszwalb & Huttenlocher), on the squared point-to-square distance
+
+    d^2 = h(x - bx) + h(y - by),   h(u) = max(|u| - 1/2, 0)^2,
+
+which is separable because h depends on one axis only. In quarter units (2 d)^2 every value
+is an integer: h4(u) = (2|u| - 1)^2 for u != 0 and 0 for u == 0. The row pass splits h into
+the blocked cell's own column (h = 0) and two shifted parabolas (sites at bx +/- 1/2), each a
+standard 1-D lower envelope, so the whole field costs three linear scans per row - about
+the price of one scipy EDT - and is exact (integer arithmetic on the values).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+__all__ = ["EDGES", "ClearanceField", "clearance_field"]
+
+EDGES = ("open", "wall")
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.ascontiguousarray(array)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, kw_only=True)
+class ClearanceField:
+    """Exact clearance of every cell centre. Arrays are indexed ``[y, x]`` and read-only.
+
+    Attributes
+    ----------
+    clearance_m : ndarray of float64
+        Distance from the cell centre to the nearest point of a blocked square (0 on blocked
+        cells; ``inf`` everywhere when the map has no obstacle and the edge is open).
+    key : ndarray of int32 or int64
+        ``(2 * clearance in cells) ** 2``: an exact integer, used as a sort key and for exact
+        comparisons (``-1`` stands for infinity).
+    nearest_x, nearest_y : ndarray of int32 or None
+        The blocked cell whose square is nearest (``-1`` or ``width`` / ``height`` when it is
+        the outside of the map under ``edge="wall"``; ``-2`` where there is no obstacle at
+        all). Ties are broken arbitrarily. None unless requested.
+    resolution_m : float
+    edge : str
+    """
+
+    clearance_m: np.ndarray
+    key: np.ndarray
+    nearest_x: np.ndarray | None
+    nearest_y: np.ndarray | None
+    resolution_m: float
+    edge: str
+
+
+def clearance_field(
+    blocked: np.ndarray, resolution_m: float = 1.0, edge: str = "open", *, nearest: bool = False
+) -> ClearanceField:
+    """Exact distance from each cell centre to the nearest blocked square.
+
+    Parameters
+    ----------
+    blocked : ndarray of bool, shape (height, width)
+        ``blocked[y, x]`` for cell ``(x, y)``.
+    resolution_m : float
+        Cell side in metres.
+    edge : {"open", "wall"}
+        ``"open"``: the map edge is not an obstacle. ``"wall"``: everything outside the map
+        counts as blocked, so clearance never exceeds the distance to the edge.
+    nearest : bool
+        Also return the nearest blocked cell of every cell.
+
+    Returns
+    -------
+    ClearanceField
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> b = np.zeros((1, 4), dtype=bool); b[0, 0] = True
+    >>> clearance_field(b).clearance_m.tolist()
+    [[0.0, 0.5, 1.5, 2.5]]
+    >>> clearance_field(np.zeros((1, 3), dtype=bool), edge="wall").clearance_m.tolist()
+    [[0.5, 1.5, 0.5]]
+    """
+    if edge not in EDGES:
+        raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
+    if not (math.isfinite(resolution_m) and resolution_m > 0):
+        raise ValueError(f"resolution_m must be a positive number, got {resolution_m!r}")
+    blocked = np.ascontiguousarray(blocked, dtype=bool)
+    if blocked.ndim != 2:
+        raise ValueError(f"blocked must be 2-D, got shape {blocked.shape}")
+    pad = 1 if edge == "wall" else 0
+    if pad:
+        # A ring of blocked cells is exactly "outside is blocked": the nearest point of the
+        # outside region is on the map edge, which is the inner side of the ring's squares.
+        blocked = np.pad(blocked, 1, constant_values=True)
+    height, width = blocked.shape
+    # Quarter-unit squared distances reach 2 * (2 * side)^2; int32 holds them up to 16k cells.
+    wide = 2 * (2 * max(height, width)) ** 2 >= np.iinfo(np.int32).max
+    dtype = np.int64 if wide else np.int32
+    key = np.empty((height, width), dtype=dtype)
+    near_x = np.empty((height, width), dtype=np.int32)
+    near_y = np.empty((height, width), dtype=np.int32)
+    clearance = np.empty((height, width), dtype=np.float64)
+    _exact_square_edt(blocked, key, near_x, near_y, clearance, 0.5 * float(resolution_m))
+    if pad:
+        key = key[1:-1, 1:-1]
+        near_x = near_x[1:-1, 1:-1]
+        near_y = near_y[1:-1, 1:-1]
+        clearance = clearance[1:-1, 1:-1]
+        # Back to unpadded cell indices; the ring becomes -1 / width / height.
+        present = near_x != -2
+        near_x = np.where(present, near_x - 1, near_x)
+        near_y = np.where(present, near_y - 1, near_y)
+    return ClearanceField(
+        clearance_m=_readonly(clearance),
+        key=_readonly(key),
+        nearest_x=_readonly(near_x) if nearest else None,
+        nearest_y=_readonly(near_y) if nearest else None,
+        resolution_m=float(resolution_m),
+        edge=edge,
+    )
+
+
+@njit(cache=True)
+def _envelope(f, sites_off, width, best, best_site, v, z):
+    """1-D lower envelope of parabolas ``f[b] + (q - (2b + sites_off))**2`` at ``q = 2x``.
+
+    ``f[b] < 0`` means "no site". Updates ``best`` / ``best_site`` where the envelope is
+    lower. ``v`` (int) and ``z`` (float) are scratch arrays of length ``width + 1``.
+    """
+    k = -1
+    for b in range(width):
+        fb = f[b]
+        if fb < 0:
+            continue
+        s = 2 * b + sites_off
+        while k >= 0:
+            sv = 2 * v[k] + sites_off
+            # Intersection of parabola b with the envelope's last parabola v[k].
+            num = (fb + s * s) - (f[v[k]] + sv * sv)
+            zz = num / (2.0 * (s - sv))
+            if zz <= z[k]:
+                k -= 1
+            else:
+                break
+        k += 1
+        v[k] = b
+        if k == 0:
+            z[k] = -np.inf
+        else:
+            sv = 2 * v[k - 1] + sites_off
+            num = (fb + s * s) - (f[v[k - 1]] + sv * sv)
+            z[k] = num / (2.0 * (s - sv))
+    if k < 0:
+        return
+    z[k + 1] = np.inf
+    j = 0
+    for x in range(width):
+        q = 2 * x
+        while z[j + 1] < q:
+            j += 1
+        b = v[j]
+        d = q - (2 * b + sites_off)
+        val = f[b] + d * d
+        if best[x] < 0 or val < best[x]:
+            best[x] = val
+            best_site[x] = b
+
+
+@njit(cache=True)
+def _exact_square_edt(blocked, key, near_x, near_y, clearance, half_res):
+    height, width = blocked.shape
+    # Column pass: nearest blocked row in the same column, from above and from below.
+    col_row = np.full((height, width), -1, dtype=np.int32)
+    last = np.full(width, -1, dtype=np.int64)
+    for y in range(height):
+        for x in range(width):
+            if blocked[y, x]:
+                last[x] = y
+            col_row[y, x] = last[x]
+    last[:] = -1
+    for y in range(height - 1, -1, -1):
+        for x in range(width):
+            if blocked[y, x]:
+                last[x] = y
+            if last[x] >= 0 and (col_row[y, x] < 0 or last[x] - y < y - col_row[y, x]):
+                col_row[y, x] = last[x]
+    f = np.empty(width, dtype=np.int64)
+    best = np.empty(width, dtype=np.int64)
+    best_site = np.empty(width, dtype=np.int64)
+    v = np.empty(width + 1, dtype=np.int64)
+    z = np.empty(width + 1, dtype=np.float64)
+    for y in range(height):
+        for x in range(width):
+            r = col_row[y, x]
+            if r < 0:
+                f[x] = -1
+            else:
+                dv = abs(y - r)
+                f[x] = 0 if dv == 0 else (2 * dv - 1) * (2 * dv - 1)
+            # The cell's own column: h(0) = 0, so the vertical term alone.
+            best[x] = f[x]
+            best_site[x] = x
+        # Sites left of x are nearest at their right side (bx + 1/2), sites right of x at
+        # their left side (bx - 1/2). Using each shifted parabola for every site only ever
+        # over-estimates the wrong side, so the minimum of the three passes is exact.
+        _envelope(f, 1, width, best, best_site, v, z)
+        _envelope(f, -1, width, best, best_site, v, z)
+        for x in range(width):
+            key[y, x] = best[x]
+            if best[x] < 0:
+                near_x[y, x] = -2
+                near_y[y, x] = -2
+                clearance[y, x] = np.inf
+            else:
+                clearance[y, x] = np.sqrt(np.float64(best[x])) * half_res
+                near_x[y, x] = best_site[x]
+                near_y[y, x] = col_row[y, best_site[x]]

@@ -1,0 +1,285 @@
+"""Distance field and the four inflation modes, against brute force and the figure maps."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy import ndimage
+
+from planner import MODES, DroneSpec, OccupancyGrid, inflate
+from planner.distance import clearance_field
+from planner.movingai import read_movingai_map
+
+MAPS = Path(__file__).parent.parent / "data" / "maps"
+FOUR = ndimage.generate_binary_structure(2, 1)
+
+
+def brute_clearance(blocked: np.ndarray, edge: str) -> np.ndarray:
+    """Distance from every cell centre to every blocked square, the slow obvious way."""
+    height, width = blocked.shape
+    ys, xs = np.nonzero(blocked)
+    yy, xx = np.mgrid[0:height, 0:width]
+    out = np.full((height, width), np.inf)
+    for by, bx in zip(ys, xs, strict=True):
+        dx = np.maximum(np.abs(xx - bx) - 0.5, 0.0)
+        dy = np.maximum(np.abs(yy - by) - 0.5, 0.0)
+        out = np.minimum(out, np.hypot(dx, dy))
+    if edge == "wall":
+        to_edge = np.minimum.reduce([xx + 0.5, width - 0.5 - xx, yy + 0.5, height - 0.5 - yy])
+        out = np.minimum(out, to_edge)
+    out[blocked] = 0.0
+    return out
+
+
+def _nearest_labels(inflated) -> np.ndarray:
+    """Label of each cell's nearest obstacle, by brute force (ties: smallest label)."""
+    blocked = inflated.grid.blocked
+    labels = inflated.obstacle_labels
+    best = np.full(blocked.shape, np.inf)
+    out = np.zeros(blocked.shape, dtype=int)
+    for label in range(1, labels.max() + 1):
+        d = brute_clearance(labels == label, "open")
+        better = d < best
+        out[better] = label
+        best[better] = d[better]
+    return out
+
+
+def assert_connectivity_kept(inflated) -> None:
+    """Guarantee (a): traversable cells of each body-fits component: non-empty, one piece."""
+    fits, n = ndimage.label(inflated.body_fits, structure=FOUR)
+    trav, _ = ndimage.label(inflated.traversable, structure=FOUR)
+    assert not (inflated.traversable & ~inflated.body_fits).any()
+    for c in range(1, n + 1):
+        pieces = np.unique(trav[(fits == c) & inflated.traversable])
+        assert pieces.size == 1, f"component {c} holds {pieces.size} traversable pieces"
+
+
+def assert_threshold_semantics(inflated) -> None:
+    """traversable == free & clearance >= required (& >= r unless mode none)."""
+    g = inflated
+    expect = ~g.grid.blocked & (g.clearance_m >= g.required_m)
+    if g.mode != "none":
+        expect &= g.clearance_m >= g.drone.radius_m
+    np.testing.assert_array_equal(g.traversable, expect)
+    d = g.drone.inflation_m
+    if d > 0:
+        np.testing.assert_allclose(g.coefficient, g.required_m / d)
+
+
+grids = arrays(
+    dtype=bool,
+    shape=st.tuples(st.integers(1, 14), st.integers(1, 14)),
+    elements=st.booleans(),
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(blocked=grids, edge=st.sampled_from(["open", "wall"]))
+def test_clearance_is_exact_distance_to_nearest_blocked_square(blocked, edge):
+    field = clearance_field(blocked, 1.0, edge, nearest=True)
+    expect = brute_clearance(blocked, edge)
+    np.testing.assert_allclose(field.clearance_m, expect, rtol=0, atol=1e-12)
+    # The reported nearest cell really is at that distance.
+    h, w = blocked.shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    has = field.nearest_x != -2
+    nx = field.nearest_x[has]
+    ny = field.nearest_y[has]
+    inside = (nx >= 0) & (nx < w) & (ny >= 0) & (ny < h)
+    assert blocked[ny[inside], nx[inside]].all()
+    dx = np.maximum(np.abs(xx[has] - nx) - 0.5, 0)
+    dy = np.maximum(np.abs(yy[has] - ny) - 0.5, 0)
+    np.testing.assert_allclose(np.hypot(dx, dy)[inside], field.clearance_m[has][inside], atol=1e-12)
+
+
+def test_nearest_square_is_not_always_nearest_centre():
+    # Offsets (7, 0) and (5, 5): the centre at (7, 0) is nearer (7 < 7.07), the square at
+    # (5, 5) is nearer (6.36 < 6.5). A centre-distance EDT gets this cell wrong.
+    blocked = np.zeros((12, 12), dtype=bool)
+    blocked[0, 7] = True
+    blocked[5, 5] = True
+    field = clearance_field(blocked)
+    assert field.clearance_m[0, 0] == pytest.approx(math.hypot(4.5, 4.5))
+    centre_edt = ndimage.distance_transform_edt(~blocked)[0, 0] - 0.5
+    assert centre_edt > field.clearance_m[0, 0] + 0.1
+
+
+def test_clearance_scales_with_resolution_and_handles_empty_maps():
+    blocked = np.zeros((4, 6), dtype=bool)
+    assert np.isinf(clearance_field(blocked, 0.25).clearance_m).all()
+    wall = clearance_field(blocked, 0.25, "wall").clearance_m
+    assert wall[0, 0] == pytest.approx(0.125) and wall[1, 2] == pytest.approx(0.375)
+    blocked[2, 3] = True
+    assert clearance_field(blocked, 0.25).clearance_m[2, 0] == pytest.approx(0.625)
+
+
+def test_clearance_rejects_bad_arguments():
+    with pytest.raises(ValueError):
+        clearance_field(np.zeros((2, 2), bool), edge="closed")
+    with pytest.raises(ValueError):
+        clearance_field(np.zeros((2, 2), bool), resolution_m=float("nan"))
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    blocked=arrays(
+        dtype=bool, shape=st.tuples(st.integers(1, 16), st.integers(1, 16)),
+        elements=st.sampled_from([False, False, False, True]),
+    ),
+    radius=st.sampled_from([0.0, 0.3, 0.5, 0.8, 1.0, 1.6]),
+    margin=st.sampled_from([0.0, 0.4, 1.0, 1.5, 3.0]),
+    edge=st.sampled_from(["open", "wall"]),
+    resolution=st.sampled_from([1.0, 0.5]),
+)
+def test_modes_keep_guarantees_on_random_grids(blocked, radius, margin, edge, resolution):
+    grid = OccupancyGrid(blocked=blocked, resolution_m=resolution)
+    drone = DroneSpec(radius_m=radius, safety_margin_m=margin)
+    exact = brute_clearance(blocked, edge) * resolution
+    for mode in MODES:
+        g = inflate(grid, drone, mode=mode, edge=edge)
+        np.testing.assert_allclose(g.clearance_m, exact, rtol=0, atol=1e-12)
+        assert_threshold_semantics(g)
+        np.testing.assert_array_equal(g.body_fits, ~blocked & (exact >= radius))
+        if mode == "none":
+            np.testing.assert_array_equal(g.traversable, ~blocked)
+            continue
+        # (b) no traversable centre closer than r to an obstacle square.
+        assert (exact[g.traversable] >= radius).all()
+        if mode == "uniform":
+            # Differential: brute-force disk dilation by D.
+            np.testing.assert_array_equal(g.traversable, ~blocked & (exact >= drone.inflation_m))
+        else:
+            assert_connectivity_kept(g)
+            k = g.obstacle_coefficients[1:]
+            assert ((k >= drone.min_coefficient - 1e-12) & (k <= 1 + 1e-12)).all()
+        if mode == "local":
+            core = ~blocked & (exact >= drone.inflation_m) & (exact >= radius)
+            assert g.traversable[core].all()
+            np.testing.assert_allclose(g.required_m[core], drone.inflation_m)
+
+
+def test_figure5_uniform_disconnects_obstacle_and_local_do_not():
+    grid = read_movingai_map(MAPS / "figure5.map")
+    drone = DroneSpec(radius_m=0.4, safety_margin_m=0.6)
+    uniform = inflate(grid, drone, mode="uniform")
+    _, fits = ndimage.label(uniform.body_fits, structure=FOUR)
+    _, pieces = ndimage.label(uniform.traversable, structure=FOUR)
+    assert fits == 1 and pieces > 1
+    for mode in ("obstacle", "local"):
+        g = inflate(grid, drone, mode=mode)
+        assert_connectivity_kept(g)
+        _, pieces = ndimage.label(g.traversable, structure=FOUR)
+        assert pieces == 1
+    # Every obstacle borders a channel the drone fits only below k = 1 (the paper picks 0.5
+    # for all; the passage bottlenecks here are sqrt(2)/2 and, beside the irregular
+    # obstacle's corner, 0.5 cells).
+    obstacle = inflate(grid, drone, mode="obstacle")
+    k = obstacle.obstacle_coefficients[1:]
+    np.testing.assert_allclose(k, [0.5**0.5, 0.5**0.5, 0.5, 0.5**0.5])
+    # The semantics: each cell needs k of its nearest obstacle times D (never below r).
+    required = np.maximum(
+        obstacle.obstacle_coefficients[_nearest_labels(obstacle)] * drone.inflation_m,
+        drone.radius_m,
+    )
+    free = ~grid.blocked
+    # Ties between equidistant obstacles may pick either label; compare where unambiguous.
+    np.testing.assert_allclose(obstacle.required_m[free], required[free])
+
+
+def test_local_keeps_full_margin_along_a_wall_away_from_its_doorway():
+    grid = read_movingai_map(MAPS / "wall_door.map")  # wall on row 12, door at x 29..31
+    drone = DroneSpec(radius_m=1.0, safety_margin_m=1.5)  # D = 2.5, door centre clearance 1.5
+    local = inflate(grid, drone, mode="local")
+    obstacle = inflate(grid, drone, mode="obstacle")
+    far = (5, 10)  # 2 cells' clearance from the wall, 24 cells from the door
+    assert local.clearance_m[far[1], far[0]] == pytest.approx(1.5)
+    assert obstacle.traversable[far[1], far[0]]
+    assert not local.traversable[far[1], far[0]]
+    assert local.required_m[far[1], far[0]] == pytest.approx(2.5)
+    # Both wall halves lost their margin in the paper's mode ...
+    np.testing.assert_allclose(obstacle.obstacle_coefficients[1:], 0.6)
+    # ... while local still lets the drone through the door, on its centre cell only.
+    assert local.traversable[12, 30] and not local.traversable[12, 29]
+    assert local.required_m[12, 30] == pytest.approx(1.5)
+    assert_connectivity_kept(local)
+    assert_connectivity_kept(obstacle)
+    # Along the whole wall, except within D + a cell of the door, local needs D.
+    band = local.body_fits & ~local.traversable
+    xs = np.nonzero(band.any(axis=0))[0]
+    assert xs.min() == 0 and xs.max() == 60
+    opened = local.traversable & (local.clearance_m < 2.5)
+    ox = np.nonzero(opened.any(axis=0))[0]
+    assert ox.min() >= 26 and ox.max() <= 34
+
+
+def test_local_opens_gap_beside_pillar_so_routes_do_not_detour():
+    grid = read_movingai_map(MAPS / "pillar_gap.map")  # gap rows 1..3 between wall and pillar
+    drone = DroneSpec(radius_m=1.0, safety_margin_m=1.5)
+    local = inflate(grid, drone, mode="local")
+    uniform = inflate(grid, drone, mode="uniform")
+    assert local.traversable[2, 15] and not uniform.traversable[2, 15]
+    assert local.required_m[2, 15] == pytest.approx(1.5)
+    assert not local.traversable[1, 15] and not local.traversable[3, 15]
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("edge", ["open", "wall"])
+def test_zero_inflation_and_empty_maps(mode, edge):
+    blocked = np.zeros((6, 7), dtype=bool)
+    blocked[2, 3] = True
+    g = inflate(OccupancyGrid(blocked=blocked), DroneSpec(radius_m=0.0), mode=mode, edge=edge)
+    np.testing.assert_array_equal(g.traversable, ~blocked)
+    empty = inflate(
+        OccupancyGrid(blocked=np.zeros((5, 5), dtype=bool)),
+        DroneSpec(radius_m=0.5, safety_margin_m=0.5), mode=mode, edge=edge,
+    )
+    if edge == "open" or mode == "none":
+        assert empty.traversable.all()
+    else:
+        # Outside is an obstacle: the rim (clearance 0.5) keeps r but not D.
+        assert empty.traversable[2, 2] and empty.traversable.any()
+        if mode == "uniform":
+            assert not empty.traversable[0, 2]
+    assert empty.obstacle_coefficients.shape == (1,)
+
+
+def test_wall_edge_reports_its_own_coefficient():
+    grid = OccupancyGrid(blocked=np.zeros((3, 20), dtype=bool))
+    drone = DroneSpec(radius_m=1.0, safety_margin_m=1.0)  # corridor centre clearance 1.5 < D
+    g = inflate(grid, drone, mode="obstacle", edge="wall")
+    assert g.edge_coefficient == pytest.approx(0.75)
+    assert g.traversable[1, 1:-1].all() and not g.traversable[0].any()
+    assert math.isnan(inflate(grid, drone, mode="obstacle").edge_coefficient)
+
+
+def test_inflate_rejects_unknown_mode_and_edge():
+    grid = OccupancyGrid(blocked=np.zeros((2, 2), dtype=bool))
+    with pytest.raises(ValueError, match="mode"):
+        inflate(grid, DroneSpec(radius_m=0.1), mode="fancy")
+    with pytest.raises(ValueError, match="edge"):
+        inflate(grid, DroneSpec(radius_m=0.1), edge="closed")
+
+
+def test_inflated_arrays_are_read_only():
+    g = inflate(OccupancyGrid(blocked=np.eye(4, dtype=bool)), DroneSpec(radius_m=0.2))
+    for name in ("clearance_m", "required_m", "traversable", "coefficient", "obstacle_labels",
+                 "obstacle_coefficients", "body_fits"):
+        with pytest.raises(ValueError):
+            getattr(g, name)[0] = 0
+
+
+@pytest.mark.parametrize("name", ["den312d", "maze512-8-0"])
+def test_movingai_maps_keep_connectivity(movingai_dir, name):
+    grid = read_movingai_map(movingai_dir / f"{name}.map")
+    drone = DroneSpec(radius_m=1.0, safety_margin_m=1.5)
+    for mode in ("obstacle", "local"):
+        g = inflate(grid, drone, mode=mode)
+        assert_connectivity_kept(g)
+        assert_threshold_semantics(g)
