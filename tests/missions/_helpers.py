@@ -1,0 +1,49 @@
+"""Hand-made grids and paths for mission tests (the planner's own search is not needed)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from missions import GeoReference
+from planner import DroneSpec, GridPath, InflatedGrid, OccupancyGrid
+from planner.clearance import centre_clearance_m
+
+ORIGIN = {"origin_lat_deg": 47.397742, "origin_lon_deg": 8.545594}
+
+
+def inflated_grid(blocked: np.ndarray, resolution_m: float, drone: DroneSpec, edge="open"):
+    """An InflatedGrid of mode "none" over `blocked` with the planner's exact clearance."""
+    grid = OccupancyGrid(blocked=blocked, resolution_m=resolution_m)
+    clearance = centre_clearance_m(grid, edge)
+    zeros = np.zeros(blocked.shape)
+    labels = np.zeros(blocked.shape, dtype=np.int32)
+    return InflatedGrid(
+        grid=grid, drone=drone, mode="none", edge=edge, clearance_m=clearance,
+        required_m=zeros, traversable=~blocked, coefficient=zeros, obstacle_labels=labels,
+        obstacle_coefficients=np.zeros(1), body_fits=(~blocked) & (clearance >= drone.radius_m),
+    )
+
+
+def grid_path(waypoints, resolution_m: float) -> GridPath:
+    """A GridPath with the given flown polyline (cells / jump points left empty)."""
+    wp = np.asarray(waypoints, dtype=np.float64).reshape(-1, 2)
+    empty = np.zeros((0, 2), dtype=np.int64)
+    length = float(np.hypot(*np.diff(wp, axis=0).T).sum()) if len(wp) > 1 else 0.0
+    return GridPath(
+        cells=empty, jump_points=empty, waypoints=wp, waypoint_clearance_m=np.zeros(len(wp)),
+        length_cells=length, length_m=length * resolution_m,
+        waypoints_length_m=length * resolution_m, expansions=0, min_clearance_m=0.0,
+        resolution_m=resolution_m, mode="none",
+    )
+
+
+def block_world(resolution_m: float = 1.0, radius_m: float = 0.5):
+    """20 x 20 cells, one 2 x 2 obstacle at cells x 9..10, y 9..10; an L route around it."""
+    blocked = np.zeros((20, 20), dtype=bool)
+    blocked[9:11, 9:11] = True
+    drone = DroneSpec(radius_m=radius_m, safety_margin_m=0.2)
+    inflated = inflated_grid(blocked, resolution_m, drone)
+    georef = GeoReference(**ORIGIN, resolution_m=resolution_m, map_height_cells=20,
+                          home_alt_amsl_m=488.0)
+    path = grid_path([[2, 12], [12, 12], [12, 2]], resolution_m)
+    return inflated, georef, drone, path
