@@ -4,6 +4,12 @@ Public API: `load_map`, `DroneSpec`, `OccupancyGrid`, `inflate`, `InflatedGrid`,
 `GridPath` and the errors of `planner.errors`.
 """
 
+from planner.clearance import (
+    point_clearance_m,
+    polyline_clearance_m,
+    segment_clearance_m,
+    segment_clears,
+)
 from planner.errors import (
     DroneSpecError,
     EndpointError,
@@ -15,6 +21,8 @@ from planner.errors import (
 from planner.grid import DroneSpec, OccupancyGrid
 from planner.inflation import MODES, InflatedGrid, inflate
 from planner.path import GridPath
+from planner.plot import plot_plan
+from planner.reduction import Reduction, reduce_path, reduce_waypoints
 
 __all__ = [
     "MODES",
@@ -28,5 +36,13 @@ __all__ = [
     "NoPathError",
     "OccupancyGrid",
     "PlannerError",
+    "Reduction",
     "inflate",
+    "plot_plan",
+    "point_clearance_m",
+    "polyline_clearance_m",
+    "reduce_path",
+    "reduce_waypoints",
+    "segment_clearance_m",
+    "segment_clears",
 ]
