@@ -28,7 +28,7 @@ from mavlink_bridge.transfer import Target
 
 __all__ = ["MavlinkLink", "VehicleInfo", "connect", "firmware_for_autopilot", "parse_url"]
 
-_NETWORK = re.compile(r"^(udpin|udpout|udp|udpbcast|tcp|tcpin):(\[[^\]]+\]|[^:]+):(\d+)$")
+_NETWORK = re.compile(r"^(udpin|udpout|udp|udpbcast|tcp|tcpin):(\[[0-9a-fA-F:]+\]|[\w.-]+):(\d+)$")
 _AUTOPILOT_FIRMWARE = {
     mavlink.MAV_AUTOPILOT_PX4: "px4",
     mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ardupilot",
@@ -60,6 +60,12 @@ def parse_url(url: str) -> tuple[str, str, int | None]:
             raise LinkError(f"{url}: port {port} is outside 0..65535", url=url)
         return kind, host, port
     head = url.split(":", 1)[0]
+    if "://" in url:
+        raise LinkError(
+            f"{url}: pymavlink strings have no '//' (MAVSDK's udpin://0.0.0.0:14540 is "
+            "udpin:0.0.0.0:14540 here)",
+            url=url,
+        )
     if head in ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin"):
         raise LinkError(f"{url}: expected {head}:HOST:PORT (e.g. {head}:127.0.0.1:14550)", url=url)
     if url.startswith("/") or re.match(r"^COM\d+$", url, re.IGNORECASE):
