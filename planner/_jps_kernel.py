@@ -38,6 +38,19 @@ the variant Warthog and jps3d use):
   point.
 
 All jumps are loops, never recursion, so a 20 000-cell corridor costs no stack.
+
+Jump tables (JPS+)
+------------------
+Optionally the jumps are precomputed per map (Harabor & Grastien 2014, "Improving Jump Point
+Search"): ``tables[c, d]`` for a free cell ``c`` and direction ``d`` is ``v > 0`` when the
+goal-free jump from ``c`` along ``d`` stops at the jump point ``v`` steps away, and ``-v <= 0``
+when the ray meets an obstacle after ``v`` legal steps. A straight table is filled backwards
+along its direction (the forced-side test only looks at the cell behind, which is on the same
+ray), a diagonal table from the straight ones (a diagonal cell is a jump point when either
+straight component is). The goal is handled at query time: it can only end a straight jump if
+it lies on the ray within reach, and a diagonal jump only at the (at most two) cells sharing
+its row or column, so every jump is O(1) and the search expands exactly the nodes the online
+scan would.
 """
 
 from __future__ import annotations
@@ -47,13 +60,28 @@ import math
 import numpy as np
 from numba import njit
 
-from planner._heap import heap_decrease, heap_pop, heap_push
+from planner._heap import HEAP_ENTRY, heap_decrease, heap_pop, heap_push
 
 SQRT2 = math.sqrt(2.0)
 NO_DIRECTION = 8  # the start node: every direction is a successor direction
 
 DX = np.array([1, 0, -1, 0, 1, -1, -1, 1], dtype=np.int64)
 DY = np.array([0, 1, 0, -1, 1, 1, -1, -1], dtype=np.int64)
+
+# Per-node search state in one record, so a node costs one cache line, not five: ``g`` cost
+# so far, ``stamp`` the query generation that wrote the record, ``pos`` heap slot (-1 closed),
+# ``parent`` node id, ``arrived`` direction of the step into the node.
+NODE_STATE = np.dtype(
+    [
+        ("g", np.float64),
+        ("stamp", np.int32),
+        ("pos", np.int32),
+        ("parent", np.int32),
+        ("arrived", np.int32),
+    ],
+    align=True,
+)
+__all__ = ["HEAP_ENTRY", "NODE_STATE", "build_jump_tables", "jps_kernel"]
 
 
 @njit(cache=True)
@@ -105,42 +133,136 @@ def _jump_diagonal(free: np.ndarray, n: int, step_a: int, step_b: int, goal: int
 
 
 @njit(cache=True)
+def _reach(v) -> int:
+    return v if v > 0 else -v
+
+
+@njit(cache=True)
+def _jump_straight_table(tables, n, nx, ny, d, gx, gy, goal, step) -> int:
+    v = tables[n, d]
+    if DY[d] == 0:
+        ahead = (gx - nx) * DX[d]
+        if ny == gy and 0 < ahead <= _reach(v):
+            return goal
+    else:
+        ahead = (gy - ny) * DY[d]
+        if nx == gx and 0 < ahead <= _reach(v):
+            return goal
+    if v > 0:
+        return n + v * step
+    return -1
+
+
+@njit(cache=True)
+def _jump_diagonal_table(tables, n, nx, ny, d, gx, gy, goal, step) -> int:
+    v = tables[n, d]
+    reach = _reach(v)
+    dx = DX[d]
+    dy = DY[d]
+    horizontal = 0 if dx > 0 else 2
+    vertical = 1 if dy > 0 else 3
+    best = v if v > 0 else reach + 1
+    # The ray reaches the goal's row after k_row steps: from there a horizontal component
+    # jump may see the goal.
+    k_row = (gy - ny) * dy
+    if 0 < k_row < best and k_row <= reach:
+        c = n + k_row * step
+        ahead = (gx - (nx + k_row * dx)) * dx
+        if ahead == 0 or (ahead > 0 and _reach(tables[c, horizontal]) >= ahead):
+            best = k_row
+    k_col = (gx - nx) * dx
+    if 0 < k_col < best and k_col <= reach:
+        c = n + k_col * step
+        ahead = (gy - (ny + k_col * dy)) * dy
+        if ahead == 0 or (ahead > 0 and _reach(tables[c, vertical]) >= ahead):
+            best = k_col
+    if best > reach:
+        return -1
+    return n + best * step
+
+
+@njit(cache=True)
+def build_jump_tables(free: np.ndarray, height: int, width: int, stride: int, tables) -> None:
+    """Fill ``tables[c, d]`` (see the module notes) for every free cell of the padded grid."""
+    offset = DY * stride + DX
+    for d in range(8):
+        dx = DX[d]
+        dy = DY[d]
+        step = offset[d]
+        # Visit cells so that c + step is done before c: against the direction.
+        y_first, y_last, y_inc = (height, 0, -1) if dy > 0 else (1, height + 1, 1)
+        x_first, x_last, x_inc = (width, 0, -1) if dx > 0 else (1, width + 1, 1)
+        if d < 4:
+            side = offset[(d + 1) & 3]
+            for y in range(y_first, y_last, y_inc):
+                for x in range(x_first, x_last, x_inc):
+                    c = y * stride + x
+                    if free[c] == 0:
+                        continue
+                    n = c + step
+                    if free[n] == 0:
+                        tables[c, d] = 0
+                    elif (free[n + side] != 0 and free[c + side] == 0) or (
+                        free[n - side] != 0 and free[c - side] == 0
+                    ):
+                        tables[c, d] = 1
+                    else:
+                        t = tables[n, d]
+                        tables[c, d] = t + 1 if t > 0 else t - 1
+        else:
+            a = d - 4
+            b = (d - 3) & 3
+            for y in range(y_first, y_last, y_inc):
+                for x in range(x_first, x_last, x_inc):
+                    c = y * stride + x
+                    if free[c] == 0:
+                        continue
+                    n = c + step
+                    if free[c + offset[a]] == 0 or free[c + offset[b]] == 0 or free[n] == 0:
+                        tables[c, d] = 0
+                    elif tables[n, a] > 0 or tables[n, b] > 0:
+                        tables[c, d] = 1
+                    else:
+                        t = tables[n, d]
+                        tables[c, d] = t + 1 if t > 0 else t - 1
+
+
+@njit(cache=True)
 def jps_kernel(
     free: np.ndarray,
     stride: int,
     start: int,
     goal: int,
     gen: int,
-    stamp: np.ndarray,
-    pos: np.ndarray,
-    parent: np.ndarray,
-    arrived: np.ndarray,
-    g: np.ndarray,
-    heap_node: np.ndarray,
-    heap_key: np.ndarray,
+    state: np.ndarray,
+    heap: np.ndarray,
+    tables: np.ndarray,
+    use_tables: bool,
 ):
     """One query. Returns ``(expansions, length, jump_points, cells)``; length -1 = no path.
 
-    ``stamp[i] == gen`` marks ``pos/parent/arrived/g[i]`` as written by this query, so the
-    arrays are reused without clearing; ``pos[i] == -1`` means closed.
+    ``state[i].stamp == gen`` marks ``state[i]`` as written by this query, so the arrays
+    are reused without clearing; ``state[i].pos == -1`` means closed. With `use_tables`
+    the jumps read `tables` (from `build_jump_tables`) instead of scanning.
     """
     offset = DY * stride + DX
-    stamp[start] = gen
-    g[start] = 0.0
-    parent[start] = -1
-    arrived[start] = NO_DIRECTION
-    size = heap_push(heap_node, heap_key, pos, 0, start, _octile(start, goal, stride), 0.0)
+    gy, gx = divmod(goal, stride)
+    state[start].stamp = gen
+    state[start].g = 0.0
+    state[start].parent = -1
+    state[start].arrived = NO_DIRECTION
+    size = heap_push(heap, state, 0, start, _octile(start, goal, stride), 0.0)
     expansions = 0
     found = start == goal
     while size > 0 and not found:
-        n = heap_pop(heap_node, heap_key, pos, size)
+        n = heap_pop(heap, state, size)
         size -= 1
-        pos[n] = -1
+        state[n].pos = -1
         if n == goal:
             found = True
             break
         expansions += 1
-        d_in = arrived[n]
+        d_in = state[n].arrived
         if d_in == NO_DIRECTION:
             mask = 0xFF
         elif d_in < 4:
@@ -155,43 +277,48 @@ def jps_kernel(
         else:
             k = d_in - 4
             mask = (1 << d_in) | (1 << k) | (1 << ((k + 1) & 3))
-        g_n = g[n]
+        g_n = state[n].g
+        ny, nx = divmod(n, stride)
         for d in range(8):
             if (mask >> d) & 1 == 0:
                 continue
-            if d < 4:
+            if use_tables:
+                if d < 4:
+                    j = _jump_straight_table(tables, n, nx, ny, d, gx, gy, goal, offset[d])
+                else:
+                    j = _jump_diagonal_table(tables, n, nx, ny, d, gx, gy, goal, offset[d])
+            elif d < 4:
                 j = _jump_straight(free, n, offset[d], offset[(d + 1) & 3], goal)
             else:
                 j = _jump_diagonal(free, n, offset[d - 4], offset[(d - 3) & 3], goal)
             if j < 0:
                 continue
             cost = g_n + _octile(n, j, stride)
-            if stamp[j] != gen:
-                stamp[j] = gen
-                g[j] = cost
-                parent[j] = n
-                arrived[j] = d
-                size = heap_push(
-                    heap_node, heap_key, pos, size, j, cost + _octile(j, goal, stride), cost
-                )
-            elif pos[j] >= 0 and cost < g[j]:
-                g[j] = cost
-                parent[j] = n
-                arrived[j] = d
-                heap_decrease(heap_node, heap_key, pos, j, cost + _octile(j, goal, stride), cost)
+            s = state[j]
+            if s.stamp != gen:
+                s.stamp = gen
+                s.g = cost
+                s.parent = n
+                s.arrived = d
+                size = heap_push(heap, state, size, j, cost + _octile(j, goal, stride), cost)
+            elif s.pos >= 0 and cost < s.g:
+                s.g = cost
+                s.parent = n
+                s.arrived = d
+                heap_decrease(heap, state, j, cost + _octile(j, goal, stride), cost)
     if not found:
         return expansions, -1.0, np.empty((0, 2), np.int64), np.empty((0, 2), np.int64)
-    length, jump_points, cells = trace_path(parent, stride, start, goal)
+    length, jump_points, cells = trace_path(state, stride, start, goal)
     return expansions, length, jump_points, cells
 
 
 @njit(cache=True)
-def trace_path(parent: np.ndarray, stride: int, start: int, goal: int):
+def trace_path(state: np.ndarray, stride: int, start: int, goal: int):
     """Follow parents from goal to start: ``(length, jump_points, cells)`` in map (x, y)."""
     m = 1
     n = goal
     while n != start:
-        n = parent[n]
+        n = state[n].parent
         m += 1
     jump_points = np.empty((m, 2), np.int64)
     n = goal
@@ -200,7 +327,7 @@ def trace_path(parent: np.ndarray, stride: int, start: int, goal: int):
         jump_points[i, 0] = x - 1
         jump_points[i, 1] = y - 1
         if i > 0:
-            n = parent[n]
+            n = state[n].parent
     # Every segment between jump points is a straight or a diagonal ray.
     count = 1
     straight = 0

@@ -10,11 +10,12 @@ Cells are ``(x, y)`` = (column, row); the mask is indexed ``[y, x]``.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from planner._jps_kernel import jps_kernel
+from planner._jps_kernel import HEAP_ENTRY, NODE_STATE, build_jump_tables, jps_kernel
 from planner.errors import EndpointError, MapTooLargeError
 
 __all__ = ["JumpPointSearch", "SearchResult", "jps_search"]
@@ -64,12 +65,17 @@ class JumpPointSearch:
     traversable : ndarray of bool, shape (height, width)
         ``traversable[y, x]`` is True where the drone's centre may be. Copied (padded), so
         later changes to the array do not affect this engine.
+    jump_tables : bool
+        Precompute every jump (JPS+: 8 int32 per cell, O(cells) once, see
+        `preprocessing_s`) so that each jump in a query costs O(1) instead of a scan. Worth
+        it when one mask answers many queries; paths and expansions are identical.
 
     Notes
     -----
     Not thread-safe: one engine runs one query at a time (its state arrays are shared).
-    Build one engine per thread. Memory is about 21 bytes per cell, allocated lazily by the
-    OS: only cells a query touches are paged in.
+    Build one engine per thread. Search state is 48 bytes per cell (a 24-byte node record
+    and a 24-byte heap slot), allocated lazily by the OS: only cells a query touches are
+    paged in. Jump tables add 32 bytes per cell, all touched.
 
     Examples
     --------
@@ -81,7 +87,7 @@ class JumpPointSearch:
     ([[0, 1], [0, 2], [1, 2], [2, 2], [3, 2], [3, 1]], 5.0)
     """
 
-    def __init__(self, traversable: np.ndarray) -> None:
+    def __init__(self, traversable: np.ndarray, *, jump_tables: bool = False) -> None:
         mask = np.asarray(traversable)
         if mask.ndim != 2 or mask.shape[0] < 1 or mask.shape[1] < 1:
             raise ValueError(f"traversable must be a non-empty 2-D array, got {mask.shape}")
@@ -100,14 +106,23 @@ class JumpPointSearch:
         self._height = height
         self._stride = stride
         # Lazily-touched state (np.zeros/np.empty of this size map fresh zero pages).
-        self._stamp = np.zeros(nodes, dtype=np.int32)
-        self._pos = np.empty(nodes, dtype=np.int32)
-        self._parent = np.empty(nodes, dtype=np.int32)
-        self._arrived = np.empty(nodes, dtype=np.uint8)
-        self._g = np.empty(nodes, dtype=np.float64)
-        self._heap_node = np.empty(nodes, dtype=np.int32)
-        self._heap_key = np.empty((nodes, 2), dtype=np.float64)
+        self._state = np.zeros(nodes, dtype=NODE_STATE)
+        self._heap = np.empty(nodes, dtype=HEAP_ENTRY)
         self._gen = 0
+        self._preprocessing_s = 0.0
+        if jump_tables:
+            t0 = time.perf_counter()
+            self._tables = np.zeros((nodes, 8), dtype=np.int32)
+            build_jump_tables(self._free, height, width, stride, self._tables)
+            self._preprocessing_s = time.perf_counter() - t0
+        else:
+            self._tables = np.zeros((1, 8), dtype=np.int32)
+        self._use_tables = bool(jump_tables)
+
+    @property
+    def preprocessing_s(self) -> float:
+        """Seconds spent building the jump tables (0 without them)."""
+        return self._preprocessing_s
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -147,7 +162,7 @@ class JumpPointSearch:
             self._reject(start, goal)
         self._gen += 1
         if self._gen > _MAX_GENERATION:
-            self._stamp.fill(0)
+            self._state["stamp"] = 0
             self._gen = 1
         expansions, length, jump_points, cells = jps_kernel(
             free,
@@ -155,13 +170,10 @@ class JumpPointSearch:
             s,
             t,
             self._gen,
-            self._stamp,
-            self._pos,
-            self._parent,
-            self._arrived,
-            self._g,
-            self._heap_node,
-            self._heap_key,
+            self._state,
+            self._heap,
+            self._tables,
+            self._use_tables,
         )
         if length < 0:
             return None

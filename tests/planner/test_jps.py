@@ -62,11 +62,17 @@ def test_jps_matches_the_scenario_optimum_on_every_benchmark_map(benchmark):
     traversable, scenarios = benchmark
     assert len(scenarios) >= 300
     engine = JumpPointSearch(traversable)
+    tabled = JumpPointSearch(traversable, jump_tables=True)
+    assert tabled.preprocessing_s > 0 and engine.preprocessing_s == 0
     for s in scenarios:
         result = engine.search(s.start, s.goal)
         assert result is not None, s
         assert abs(result.length_cells - s.optimal_length) <= s.optimal_length_tolerance, s
         assert_legal_path(traversable, result, s.start, s.goal)
+        # JPS+ (precomputed jumps) expands exactly the same nodes and returns the same path.
+        again = tabled.search(s.start, s.goal)
+        assert np.array_equal(again.cells, result.cells), s
+        assert again.expansions == result.expansions
 
 
 def test_jps_and_astar_agree_exactly_on_benchmark_queries(benchmark):
@@ -127,12 +133,15 @@ def maps_and_queries(draw):
 def test_jps_agrees_with_astar_on_random_maps(case):
     traversable, start, goal = case
     ours = jps_search(traversable, start, goal)
+    tabled = JumpPointSearch(traversable, jump_tables=True).search(start, goal)
     reference = astar_search(traversable, start, goal)
-    assert (ours is None) == (reference is None)
+    assert (ours is None) == (reference is None) == (tabled is None)
     if ours is not None:
         assert ours.length_cells == pytest.approx(reference.length_cells, abs=1e-9)
         assert_legal_path(traversable, ours, start, goal)
         assert_legal_path(traversable, reference, start, goal)
+        assert np.array_equal(tabled.cells, ours.cells)
+        assert tabled.expansions == ours.expansions
 
 
 # --- small cases that pin the move rules ---------------------------------------------------
@@ -275,16 +284,20 @@ def test_results_are_deterministic():
 # --- long corridors: iterative jumps, no recursion ----------------------------------------
 
 
+@pytest.mark.parametrize("jump_tables", [False, True])
 @pytest.mark.parametrize("shape", [(1, 20_000), (20_000, 1)])
-def test_twenty_thousand_cell_corridor(shape):
+def test_twenty_thousand_cell_corridor(shape, jump_tables):
     traversable = np.ones(shape, dtype=bool)
     goal = (shape[1] - 1, shape[0] - 1)
-    result = jps_search(traversable, (0, 0), goal)
+    engine = JumpPointSearch(traversable, jump_tables=jump_tables)
+    result = engine.search((0, 0), goal)
     assert result.length_cells == 19_999
     assert len(result.cells) == 20_000
     assert result.jump_points.tolist() == [[0, 0], list(goal)]
-    back = jps_search(traversable, goal, (0, 0))
+    back = engine.search(goal, (0, 0))
     assert back.length_cells == 19_999
+    middle = engine.search((0, 7) if shape[0] > 1 else (7, 0), goal)
+    assert middle.length_cells == 19_992
 
 
 def spiral(n: int) -> tuple[np.ndarray, tuple[int, int]]:
@@ -307,9 +320,10 @@ def spiral(n: int) -> tuple[np.ndarray, tuple[int, int]]:
     return traversable, (x, y)
 
 
-def test_three_thousand_cell_spiral():
+@pytest.mark.parametrize("jump_tables", [False, True])
+def test_three_thousand_cell_spiral(jump_tables):
     traversable, centre = spiral(81)
-    result = jps_search(traversable, (0, 0), centre)
+    result = JumpPointSearch(traversable, jump_tables=jump_tables).search((0, 0), centre)
     assert result is not None
     assert result.length_cells >= 3000
     # The corridor is the only way: the path visits every corridor cell once.
