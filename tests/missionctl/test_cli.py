@@ -1,0 +1,300 @@
+"""``missionctl`` end to end through ``main(argv)``: every subcommand, its output and exit codes."""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mavlink_bridge.loopback import LoopbackAutopilot
+from missionctl.cli import main
+from missions import HomePosition, Mission, MissionItem, read_mission, write_mission
+
+REPO = Path(__file__).resolve().parents[2]
+
+# A 12 x 8 room; the goal pocket at the right is walled in (unreachable), '@' = blocked.
+ROOM = """\
+............
+............
+..@@........
+..@@.....@@@
+.........@..
+.........@.@
+.........@@@
+............
+"""
+
+
+def write_map(directory: Path, rows: str, name: str = "room.map") -> Path:
+    lines = rows.strip("\n").split("\n")
+    path = directory / name
+    path.write_text(
+        f"type octile\nheight {len(lines)}\nwidth {len(lines[0])}\nmap\n" + "\n".join(lines) + "\n"
+    )
+    return path
+
+
+def write_scenario(directory: Path, text: str, name: str = "s.yaml") -> Path:
+    path = directory / name
+    path.write_text(text)
+    return path
+
+
+SCENARIO = """\
+name: room
+map: room.map
+resolution_m: 1.0
+drone: {radius_m: 0.3, safety_margin_m: 0.2, altitude_m: 5, cruise_speed_m_s: 3}
+start: [0, 0]
+goals: [[11, 7]]
+end_action: land
+"""
+
+
+@pytest.fixture()
+def room(tmp_path: Path) -> Path:
+    write_map(tmp_path, ROOM)
+    return write_scenario(tmp_path, SCENARIO)
+
+
+def run(capsys, *argv) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def small_mission_file(directory: Path) -> Path:
+    items = (
+        MissionItem(seq=0, frame=3, command=22, z=10.0, current=1, x=473977000, y=85456000),
+        MissionItem(seq=1, frame=3, command=16, param2=1.0, x=473978000, y=85457000, z=10.0),
+        MissionItem(seq=2, frame=3, command=21, x=473978000, y=85457000, z=0.0),
+    )
+    mission = Mission(items=items, planned_home=HomePosition(lat_deg=47.3977, lon_deg=8.5456))
+    path = directory / "small.plan"
+    write_mission(mission, path)
+    return path
+
+
+# -- arguments -----------------------------------------------------------------------------------
+
+
+def test_help_exits_zero(capsys):
+    code, out, _ = run(capsys, "--help")
+    assert code == 0 and "plan" in out and "demo" in out and "Exit codes" in out
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        (),
+        ("fly",),
+        ("plan", "--start", "a,b"),
+        ("plan", "--start", "1,2,3"),
+        ("sim", "--loss", "1.5"),
+        ("upload", "x.plan"),  # --connect missing
+        ("upload", "x.plan", "--connect", "udpout:127.0.0.1:9", "--timeout", "-1"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(capsys, argv):
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert err.startswith("error: ") and err.count("\n") == 1
+
+
+# -- plan ---------------------------------------------------------------------------------------
+
+
+def test_plan_scenario_writes_every_file_and_summary(capsys, room, tmp_path):
+    out_dir = tmp_path / "new" / "dir"  # created when missing
+    code, out, err = run(capsys, "plan", str(room), "--out", str(out_dir))
+    assert code == 0, err
+    for suffix in (".plan", ".waypoints", ".geojson", ".png"):
+        assert (out_dir / f"room{suffix}").is_file()
+    assert "waypoints" in out and "min clearance" in out
+    mission = read_mission(out_dir / "room.plan")
+    assert mission.items[0].command == 22 and mission.items[-1].command == 21
+    assert read_mission(out_dir / "room.waypoints").real_items == mission.items
+
+
+def test_plan_json_is_one_object_with_the_documented_keys(capsys, room, tmp_path):
+    code, out, _ = run(capsys, "plan", str(room), "--out", str(tmp_path / "o"), "--json")
+    assert code == 0
+    data = json.loads(out)
+    for key in ("cells", "waypoints", "length_m", "min_clearance_m", "coefficients",
+                "timings_s", "files", "mission", "drone"):
+        assert key in data
+    assert data["cells"] >= 12 and data["waypoint_count"] == len(data["waypoints"])
+    assert data["waypoints"][0] == [0.0, 0.0] and data["waypoints"][-1] == [11.0, 7.0]
+    assert data["min_clearance_m"] >= 0.3
+    assert set(data["files"]) == {"plan", "waypoints", "geojson", "figure"}
+    assert all(Path(f).is_file() for f in data["files"].values())
+    assert {"load", "inflate", "plan", "build", "write"} <= set(data["timings_s"])
+
+
+def test_plan_from_flags_only(capsys, tmp_path):
+    map_path = write_map(tmp_path, ROOM)
+    code, out, err = run(
+        capsys, "plan", "--map", str(map_path), "--start", "0,0", "--goal", "11,0",
+        "--goal", "0,7", "--drone-radius", "0.3", "--safety-margin", "0.2",
+        "--inflation", "obstacle", "--origin", "52.5,13.4,34", "--rotation", "15",
+        "--altitude", "12", "--speed", "4", "--firmware", "ardupilot", "--end", "rtl",
+        "--out", str(tmp_path / "flags"), "--json",
+    )
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["mode"] == "obstacle" and data["goals"] == [[11, 0], [0, 7]]
+    assert len(data["legs"]) == 2 and data["mission"]["firmware"] == "ardupilot"
+    mission = read_mission(tmp_path / "flags" / "room.plan")
+    assert mission.firmware == "ardupilot" and mission.items[-1].command == 20
+    assert mission.planned_home.alt_amsl_m == 34
+
+
+def test_plan_flags_without_scenario_must_name_what_is_missing(capsys, tmp_path):
+    code, _, err = run(capsys, "plan", "--map", str(write_map(tmp_path, ROOM)), "--out",
+                       str(tmp_path))
+    assert code == 2 and "--start" in err and "--drone-radius" in err
+
+
+def test_missing_scenario_file_exits_2(capsys, tmp_path):
+    code, _, err = run(capsys, "plan", str(tmp_path / "absent.yaml"))
+    assert code == 2 and "absent" in err
+
+
+def test_malformed_yaml_exits_2_naming_the_line(capsys, tmp_path):
+    bad = write_scenario(tmp_path, "map: room.map\nstart: [0, 0\ngoals: [[1, 1]]\n")
+    code, _, err = run(capsys, "plan", str(bad))
+    assert code == 2 and "malformed YAML" in err and re.search(r"s\.yaml:\d+", err)
+    assert "Traceback" not in err
+
+
+def test_unknown_key_exits_2_naming_key_and_line(capsys, tmp_path):
+    write_map(tmp_path, ROOM)
+    bad = write_scenario(tmp_path, SCENARIO + "wind_m_s: 3\n")
+    code, _, err = run(capsys, "plan", str(bad))
+    assert code == 2 and "s.yaml:8: wind_m_s: unknown key" in err
+
+
+def test_start_in_an_obstacle_exits_2(capsys, room, tmp_path):
+    code, _, err = run(capsys, "plan", str(room), "--start", "2,2", "--out", str(tmp_path))
+    assert code == 2 and "start" in err and "blocked" in err
+
+
+def test_unreachable_goal_exits_3_with_the_reason(capsys, room, tmp_path):
+    code, _, err = run(capsys, "plan", str(room), "--goal", "10,5", "--out", str(tmp_path))
+    assert code == 3
+    assert err.startswith("error: ") and err.count("\n") == 1
+    assert "(10, 5)" in err or "10, 5" in err
+
+
+def test_debug_shows_the_traceback(room, tmp_path):
+    from planner import NoPathError
+
+    with pytest.raises(NoPathError):
+        main(["plan", str(room), "--goal", "10,5", "--out", str(tmp_path), "--debug"])
+
+
+# -- upload / download / clear -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("profile", ["px4", "ardupilot"])
+def test_upload_download_clear_against_a_loopback_autopilot(capsys, tmp_path, profile):
+    plan_file = small_mission_file(tmp_path)
+    with LoopbackAutopilot(profile, "127.0.0.1:0") as autopilot:
+        url = autopilot.address
+        code, out, err = run(capsys, "upload", str(plan_file), "--connect", url, "--json")
+        assert code == 0, err
+        data = json.loads(out)
+        assert data["verified"] is True and data["firmware"] == profile
+        assert data["items"] == (3 if profile == "px4" else 4)
+        assert {"retries", "seconds", "items", "verified"} <= set(data)
+        assert "upload: " in err  # the progress line
+        stored = autopilot.stored()
+        assert len(stored) == data["items"]
+
+        back = tmp_path / "back" / "vehicle.waypoints"
+        code, out, err = run(capsys, "download", "--connect", url, "--out", str(back))
+        assert code == 0, err
+        assert f"downloaded {data['items']} mission" in out
+        assert read_mission(back).real_items[1].x == 473978000
+
+        code, out, _ = run(capsys, "clear", "--connect", url, "--json")
+        assert code == 0 and json.loads(out)["operation"] == "clear"
+        assert autopilot.stored() == ()
+
+
+def test_upload_no_verify_and_explicit_firmware(capsys, tmp_path):
+    plan_file = small_mission_file(tmp_path)
+    with LoopbackAutopilot("ardupilot", "127.0.0.1:0") as autopilot:
+        code, out, _ = run(capsys, "upload", str(plan_file), "--connect", autopilot.address,
+                           "--no-verify", "--firmware", "ardupilot")
+        assert code == 0 and "not verified" in out
+        assert len(autopilot.stored()) == 4  # home placeholder + 3
+
+
+def test_signed_vehicle_rejects_an_unsigned_upload_and_accepts_a_signed_one(capsys, tmp_path):
+    key = "5a" * 32
+    plan_file = small_mission_file(tmp_path)
+    with LoopbackAutopilot("px4", "127.0.0.1:0", signing_key=bytes.fromhex(key)) as autopilot:
+        code, _, err = run(capsys, "upload", str(plan_file), "--connect", autopilot.address,
+                           "--timeout", "1")
+        assert code == 4 and autopilot.stored() == ()
+        key_file = tmp_path / "key.hex"
+        key_file.write_text(key + "\n")
+        code, _, err = run(capsys, "upload", str(plan_file), "--connect", autopilot.address,
+                             "--signing-key", str(key_file))
+        assert code == 0, err
+        assert len(autopilot.stored()) == 3
+
+
+def test_nobody_listening_exits_4_within_the_timeout(capsys, tmp_path):
+    plan_file = small_mission_file(tmp_path)
+    start = time.monotonic()
+    code, _, err = run(capsys, "upload", str(plan_file), "--connect", "udpout:127.0.0.1:9",
+                       "--timeout", "0.5")
+    assert code == 4 and time.monotonic() - start < 3.0
+    assert "no heartbeat" in err and "udpout:127.0.0.1:9" in err
+    code, _, _ = run(capsys, "download", "--connect", "udpout:127.0.0.1:9", "--timeout", "0.3",
+                     "--out", str(tmp_path / "x.plan"))
+    assert code == 4
+    code, _, _ = run(capsys, "clear", "--connect", "udpout:127.0.0.1:9", "--timeout", "0.3")
+    assert code == 4
+
+
+def test_upload_of_a_missing_file_exits_2(capsys, tmp_path):
+    code, _, err = run(capsys, "upload", str(tmp_path / "none.plan"), "--connect",
+                       "udpout:127.0.0.1:9", "--timeout", "0.3")
+    assert code == 2 and "none.plan" in err
+
+
+# -- sim --------------------------------------------------------------------------------------
+
+
+def test_sim_process_answers_an_upload_and_exits_0_on_sigint(capsys, tmp_path):
+    plan_file = small_mission_file(tmp_path)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "missionctl", "sim", "--listen", "127.0.0.1:0",
+         "--profile", "ardupilot", "--loss", "0.05", "--seed", "1"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+    )
+    try:
+        line = process.stdout.readline()  # bounded: the process prints it or dies
+        match = re.search(r"udpout:127\.0\.0\.1:(\d+)", line)
+        assert match, (line, process.stderr.read() if process.poll() is not None else "")
+        code, out, err = run(capsys, "upload", str(plan_file), "--connect",
+                             f"udpout:127.0.0.1:{match.group(1)}", "--json")
+        assert code == 0, err
+        assert json.loads(out)["verified"] is True
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=15)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 0, stderr
+    assert "simulator stopped" in stdout and "Traceback" not in stderr
