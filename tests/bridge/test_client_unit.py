@@ -1,0 +1,172 @@
+"""MissionClient on the scripted fake vehicle: firmware detection and numbering, part order,
+verify, download into a Mission."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+from gcs_fakes import make_items, rig
+
+from mavlink_bridge.client import MissionClient, download_mission, upload_mission
+from mavlink_bridge.errors import BridgeValueError, LinkError, VerificationError
+from mavlink_bridge.link import VehicleInfo
+from missions.items import MissionItem
+from missions.mission import HomePosition, Mission
+
+HOME = HomePosition(lat_deg=47.3977, lon_deg=8.5456, alt_amsl_m=488.0)
+
+
+def fake_link(autopilot: int = 12, **vehicle_options):
+    clock, vehicle, target = rig(**vehicle_options)
+    vehicle.target = target
+    firmware = {12: "px4", 3: "ardupilot"}.get(autopilot)
+    vehicle.vehicle = VehicleInfo(
+        system=1, component=1, autopilot=autopilot, vehicle_type=2, firmware=firmware
+    )
+    return clock, vehicle
+
+
+def plan(n=4, fence=0, rally=0) -> Mission:
+    return Mission(
+        items=make_items(n),
+        fence=make_items(fence, mission_type=1),
+        rally=make_items(rally, mission_type=2),
+        firmware="px4",
+        planned_home=HOME,
+    )
+
+
+def test_firmware_comes_from_the_heartbeat_and_can_be_overridden():
+    _, link = fake_link(autopilot=3)
+    assert MissionClient(link).firmware == "ardupilot"
+    assert MissionClient(link, "px4").firmware == "px4"
+    with pytest.raises(BridgeValueError):
+        MissionClient(link, "inav")
+
+
+def test_unknown_autopilot_needs_an_explicit_firmware_to_upload_but_can_clear():
+    clock, link = fake_link(autopilot=0)
+    client = MissionClient(link, clock=clock)
+    with pytest.raises(BridgeValueError) as info:
+        client.upload(plan())
+    assert "firmware=" in str(info.value)
+    assert client.clear().operation == "clear"
+
+
+def test_link_without_target_is_refused():
+    with pytest.raises(LinkError):
+        MissionClient(object(), "px4")
+
+
+def test_px4_upload_sends_the_items_unchanged_and_verifies():
+    clock, link = fake_link(autopilot=12)
+    mission = plan(4)
+    result = MissionClient(link, clock=clock).upload(mission)
+    assert tuple(link.stored[0]) == mission.items
+    assert result.verified and result.firmware == "px4" and result.items == 4
+    assert [c.ok for c in result.comparisons] == [True]
+    assert len(link.sent_of("MISSION_REQUEST_LIST")) == 1  # the readback
+
+
+def test_ardupilot_upload_adds_the_home_placeholder_at_seq_0():
+    clock, link = fake_link(autopilot=3, deprecated_requests=True)
+    mission = plan(3)
+    result = MissionClient(link, clock=clock).upload(mission)
+    stored = link.stored[0]
+    assert len(stored) == 4 and link.sent_of("MISSION_COUNT")[0].count == 4
+    assert (stored[0].x, stored[0].y, stored[0].z) == (473977000, 85456000, 488.0)
+    assert stored[0].frame == 0 and stored[0].command == 16
+    assert [(i.command, i.x) for i in stored[1:]] == [(i.command, i.x) for i in mission.items]
+    assert result.mission.firmware == "ardupilot" and result.verified
+
+
+def test_ardupilot_readback_with_vehicle_home_at_seq_0_verifies():
+    clock, link = fake_link(autopilot=3)
+    vehicle_home = MissionItem(seq=0, frame=0, command=16, x=473970001, y=85450002, z=501.0)
+
+    def store_like_ardupilot(v, message):
+        type(v).on_mission_item_int(v, message)
+        if v.upload is None and v.stored[0]:
+            v.stored[0][0] = vehicle_home  # the vehicle overwrites seq 0 with its real home
+
+    link.handlers["MISSION_ITEM_INT"] = store_like_ardupilot
+    result = MissionClient(link, clock=clock).upload(plan(3))
+    assert result.verified
+    assert [d.field for d in result.comparisons[0].tolerated] == ["home"]
+
+
+def test_parts_are_uploaded_mission_then_fence_then_rally_and_absent_ones_skipped():
+    clock, link = fake_link()
+    MissionClient(link, clock=clock).upload(plan(3, fence=4, rally=2), verify=False)
+    assert [m.mission_type for m in link.sent_of("MISSION_COUNT")] == [0, 1, 2]
+    assert [len(link.stored[k]) for k in (0, 1, 2)] == [3, 4, 2]
+
+    clock, link = fake_link()
+    MissionClient(link, clock=clock).upload(plan(3, rally=2), verify=False)
+    assert [m.mission_type for m in link.sent_of("MISSION_COUNT")] == [0, 2]
+
+
+def test_verify_false_does_not_read_back():
+    clock, link = fake_link()
+    result = MissionClient(link, clock=clock).upload(plan(2), verify=False)
+    assert not result.verified and result.comparisons == ()
+    assert link.sent_of("MISSION_REQUEST_LIST") == []
+
+
+def test_verification_error_when_the_vehicle_stores_something_else():
+    clock, link = fake_link()
+
+    def altered(v, message):
+        type(v).on_mission_item_int(v, message)
+        if v.upload is None and len(v.stored[0]) == 4:
+            v.stored[0][2] = replace(v.stored[0][2], z=v.stored[0][2].z + 5.0)
+
+    link.handlers["MISSION_ITEM_INT"] = altered
+    with pytest.raises(VerificationError) as info:
+        MissionClient(link, clock=clock).upload(plan(4))
+    assert (info.value.seq, info.value.field, info.value.mission_type) == (2, "z", 0)
+
+
+def test_progress_counts_items_over_all_parts():
+    clock, link = fake_link()
+    calls = []
+    MissionClient(link, clock=clock).upload(
+        plan(2, fence=3), verify=False, progress=lambda d, t: calls.append((d, t))
+    )
+    assert calls[0] == (0, 5) and calls[-1] == (5, 5)
+    assert [d for d, _ in calls] == sorted(d for d, _ in calls)
+    assert {t for _, t in calls} == {5}
+
+
+def test_download_ardupilot_keeps_home_at_0_and_reports_it():
+    clock, link = fake_link(autopilot=3)
+    home = MissionItem(seq=0, frame=0, command=16, x=473977000, y=85456000, z=488.0)
+    link.stored[0] = [home, *[replace(i, seq=i.seq + 1) for i in make_items(2)]]
+    result = MissionClient(link, clock=clock).download()
+    assert result.mission.firmware == "ardupilot" and len(result.items) == 3
+    assert result.mission.planned_home == HomePosition(
+        lat_deg=47.3977, lon_deg=8.5456, alt_amsl_m=488.0
+    )
+    real = result.mission.for_firmware("px4").items
+    assert [i.seq for i in real] == [0, 1] and real[0].command == 22
+
+
+def test_download_several_types_into_one_mission():
+    clock, link = fake_link()
+    link.stored = {0: list(make_items(2)), 1: list(make_items(3, 1)), 2: []}
+    result = MissionClient(link, clock=clock).download((0, 1, 2))
+    assert (len(result.mission.items), len(result.mission.fence), len(result.mission.rally)) == (
+        2,
+        3,
+        0,
+    )
+    assert len(result.transfers) == 3
+
+
+def test_module_functions_use_the_link_target_and_heartbeat():
+    _, link = fake_link()
+    # Real clock here: the fake vehicle answers at once, so nothing waits.
+    result = upload_mission(link, plan(2))
+    assert result.verified
+    assert download_mission(link).items == plan(2).items
