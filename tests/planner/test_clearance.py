@@ -236,3 +236,17 @@ def test_segment_clears_is_fast_on_a_large_map():
     per_call = (time.perf_counter() - t0) / len(pts)
     # Most random long segments hit an obstacle within a few cells: early exit.
     assert per_call < 2e-3
+
+
+@pytest.mark.parametrize("name", ["den312d", "maze512-8-0"])
+@pytest.mark.parametrize("edge", ["open", "wall"])
+def test_centre_field_agrees_with_the_inflation_distance_transform(movingai_dir, name, edge):
+    # Two independent exact algorithms (half-lattice EDT here, split-parabola envelope in
+    # planner.distance) must give the same field on a real map.
+    from planner.distance import clearance_field
+    from planner.movingai import read_movingai_map
+
+    grid = read_movingai_map(movingai_dir / f"{name}.map", resolution_m=0.5)
+    ours = centre_clearance_m(grid, edge)
+    theirs = clearance_field(grid.blocked, grid.resolution_m, edge).clearance_m
+    np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)

@@ -287,3 +287,30 @@ def test_long_maze_path_reduces_quickly(movingai_dir):
     _check_guarantees(inf, found.cells, red)
     assert elapsed < 1.0
     assert red.length_m < red.grid_length_m
+
+
+@pytest.mark.parametrize("mode", ["none", "uniform", "obstacle", "local"])
+def test_reduction_on_real_inflation_keeps_every_guarantee(movingai_dir, mode):
+    from planner.inflation import inflate
+    from planner.jps import JumpPointSearch
+    from planner.movingai import read_movingai_map, read_scenarios
+
+    # D = 1.5 cells: small enough that uniform inflation still connects a third of the queries.
+    grid = read_movingai_map(movingai_dir / "den312d.map")
+    drone = DroneSpec(radius_m=0.6, safety_margin_m=0.9)
+    inf = inflate(grid, drone, mode)
+    engine = JumpPointSearch(inf.traversable)
+    scen = read_scenarios(movingai_dir / "den312d.map.scen")
+    checked = 0
+    for s in scen[::3]:
+        (sx, sy), (gx, gy) = s.start, s.goal
+        if not (inf.traversable[sy, sx] and inf.traversable[gy, gx]):
+            continue
+        found = engine.search(s.start, s.goal)
+        if found is None:
+            continue
+        red = reduce_path(inf, found.cells, found.jump_points)
+        _check_guarantees(inf, found.cells, red)
+        assert red.grid_steps_below_radius == 0
+        checked += 1
+    assert checked >= 10
