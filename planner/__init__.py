@@ -20,6 +20,7 @@ from planner.errors import (
 )
 from planner.grid import DroneSpec, OccupancyGrid
 from planner.inflation import MODES, InflatedGrid, inflate
+from planner.maps import load_map
 from planner.path import GridPath
 from planner.plot import plot_plan
 from planner.reduction import Reduction, reduce_path, reduce_waypoints
@@ -38,6 +39,7 @@ __all__ = [
     "PlannerError",
     "Reduction",
     "inflate",
+    "load_map",
     "plot_plan",
     "point_clearance_m",
     "polyline_clearance_m",
