@@ -35,6 +35,8 @@ from mavlink_bridge.errors import (
     mission_error_for,
 )
 from mavlink_bridge.link import MavlinkLink, VehicleInfo, connect, parse_url
+from mavlink_bridge.loopback import LinkCounters, LoopbackAutopilot, VehicleTimings
+from mavlink_bridge.relay import FaultSpec, FaultyRelay, RelayCounters
 from mavlink_bridge.signing import SigningConfig, key_from_passphrase, load_key
 from mavlink_bridge.transfer import (
     SetCurrentResult,
@@ -47,6 +49,7 @@ from mavlink_bridge.transfer import (
     set_current_item,
     upload_items,
 )
+from mavlink_bridge.vehicle import HeartbeatState, MissionStore, StationaryVehicle, VehicleModel
 
 __all__ = [
     "BridgeError",
@@ -55,10 +58,15 @@ __all__ = [
     "Comparison",
     "Difference",
     "DownloadResult",
+    "FaultSpec",
+    "FaultyRelay",
+    "HeartbeatState",
     "InvalidMissionItem",
     "InvalidParamError",
     "InvalidSequenceError",
+    "LinkCounters",
     "LinkError",
+    "LoopbackAutopilot",
     "MavlinkLink",
     "MissionCancelledByVehicle",
     "MissionClient",
@@ -67,9 +75,12 @@ __all__ = [
     "MissionProtocolError",
     "MissionRejected",
     "MissionResultError",
+    "MissionStore",
+    "RelayCounters",
     "SetCurrentResult",
     "SigningConfig",
     "SigningError",
+    "StationaryVehicle",
     "Target",
     "TransferCancelled",
     "TransferConfig",
@@ -80,7 +91,9 @@ __all__ = [
     "UnsupportedFrameError",
     "UploadResult",
     "VehicleInfo",
+    "VehicleModel",
     "VehicleNotReady",
+    "VehicleTimings",
     "VerificationError",
     "WrongSystemError",
     "clear_items",
