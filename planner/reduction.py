@@ -139,6 +139,28 @@ def _candidates(cells: np.ndarray, jump_points) -> np.ndarray:
     return np.flatnonzero(marks).astype(np.int64)
 
 
+def _polyline_length(pts: np.ndarray, idx: np.ndarray) -> float:
+    d = np.diff(pts[idx], axis=0)
+    return float(np.hypot(d[:, 0], d[:, 1]).sum())
+
+
+def _best_of_both_directions(blocked, centre, wall, pts, q, cand) -> np.ndarray:
+    """Greedy string pulling is order-dependent: run it from both ends, pull both, keep the
+    shorter (ties: the forward one)."""
+    n = len(pts)
+    fwd = _rk.greedy_shortcuts(blocked, centre, wall, pts, q, cand, _LOOKAHEAD)
+    fwd = _rk.pull_waypoints(blocked, centre, wall, pts, q, fwd, _PULL_CHECKS, _PULL_PASSES)
+    rpts = np.ascontiguousarray(pts[::-1])
+    rq = np.ascontiguousarray(q[::-1])
+    rcand = np.ascontiguousarray((n - 1 - cand)[::-1])
+    bwd = _rk.greedy_shortcuts(blocked, centre, wall, rpts, rq, rcand, _LOOKAHEAD)
+    bwd = _rk.pull_waypoints(blocked, centre, wall, rpts, rq, bwd, _PULL_CHECKS, _PULL_PASSES)
+    bwd = np.ascontiguousarray((n - 1 - bwd)[::-1])
+    if _polyline_length(pts, bwd) < _polyline_length(pts, fwd) - 1e-9:
+        return bwd
+    return fwd
+
+
 def reduce_path(inflated, cells, jump_points=None) -> Reduction:
     """Reduce a grid path to straight legs that keep their clearance continuously.
 
@@ -182,8 +204,7 @@ def reduce_path(inflated, cells, jump_points=None) -> Reduction:
         idx = np.zeros(1, dtype=np.int64)
     else:
         cand = _candidates(cells, jump_points)
-        idx = _rk.greedy_shortcuts(blocked, centre, wall, pts, q, cand, _LOOKAHEAD)
-        idx = _rk.pull_waypoints(blocked, centre, wall, pts, q, idx, _PULL_CHECKS, _PULL_PASSES)
+        idx = _best_of_both_directions(blocked, centre, wall, pts, q, cand)
 
     # Kept grid steps that dip below target: try a sideways detour point.
     way = [pts[idx[0]]]
