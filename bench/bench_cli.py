@@ -1,0 +1,151 @@
+"""Wall time of a whole ``missionctl plan`` process on a 512 x 512 map (target < 1.5 s).
+
+Runs the console command as a fresh process (what a user waits for: interpreter start,
+imports, numba cache load, map load, inflation, JPS, mission build, three files and the
+figure), once to warm the numba cache and then ``--repeat`` times, and reports the run after
+the warm-up (and the median). With ``--importtime`` (or when the target is missed) it also
+records ``python -X importtime`` and lists the slowest imports.
+
+Usage::
+
+    python bench/bench_cli.py                # Berlin_0_512, figure on and off
+    python bench/bench_cli.py --map tests/data/movingai/random512-10-0.map --repeat 5
+
+Writes ``bench/results/bench_cli.md`` and ``bench/results/bench_cli.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_MAP = REPO / "tests" / "data" / "movingai" / "Berlin_0_512.map"
+TARGET_S = 1.5
+
+
+def longest_query(map_path: Path) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Start and goal of the longest query in the map's ``.scen`` file (its last line)."""
+    scen = map_path.with_name(map_path.name + ".scen")
+    lines = [line.split() for line in scen.read_text().splitlines()[1:] if line.strip()]
+    best = max(lines, key=lambda f: float(f[8]))
+    return (int(best[4]), int(best[5])), (int(best[6]), int(best[7]))
+
+
+def command(map_path: Path, out: Path, *, figure: bool) -> list[str]:
+    start, goal = longest_query(map_path)
+    argv = [
+        sys.executable, "-m", "missionctl", "plan", "--map", str(map_path),
+        "--start", f"{start[0]},{start[1]}", "--goal", f"{goal[0]},{goal[1]}",
+        "--drone-radius", "1.0", "--safety-margin", "1.5", "--inflation", "local",
+        "--out", str(out), "--json",
+    ]
+    if not figure:
+        argv.append("--no-figure")
+    return argv
+
+
+def timed_run(argv: list[str]) -> tuple[float, dict]:
+    t = time.perf_counter()
+    done = subprocess.run(argv, capture_output=True, text=True, cwd=REPO, check=False)
+    wall = time.perf_counter() - t
+    if done.returncode != 0:
+        raise SystemExit(f"missionctl failed ({done.returncode}): {done.stderr.strip()}")
+    return wall, json.loads(done.stdout)
+
+
+def import_breakdown(argv: list[str], top: int = 15) -> list[tuple[str, float]]:
+    """The slowest imports (cumulative microseconds -> seconds) of one run."""
+    done = subprocess.run([argv[0], "-X", "importtime", *argv[1:]], capture_output=True,
+                          text=True, cwd=REPO, check=False)
+    rows = []
+    for line in done.stderr.splitlines():
+        if not line.startswith("import time:"):
+            continue
+        parts = line[len("import time:"):].split("|")
+        if len(parts) != 3 or not parts[1].strip().isdigit():
+            continue  # the header line
+        name = parts[2].rstrip()
+        # Nesting shows as indentation of the name: one space marks a top-level import.
+        depth = len(name) - len(name.lstrip())
+        if depth <= 1:
+            rows.append((name.strip(), int(parts[1]) / 1e6))
+    return sorted(rows, key=lambda r: -r[1])[:top]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--map", type=Path, default=DEFAULT_MAP)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--importtime", action="store_true")
+    parser.add_argument("--out", type=Path, default=REPO / "bench" / "results")
+    args = parser.parse_args()
+
+    results = {}
+    breakdown = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for figure in (True, False):
+            argv = command(args.map, Path(tmp) / ("fig" if figure else "nofig"), figure=figure)
+            timed_run(argv)  # warm-up: fills the numba cache if it was cold
+            walls = []
+            inner = None
+            for _ in range(max(1, args.repeat)):
+                wall, data = timed_run(argv)
+                walls.append(wall)
+                inner = data["timings_s"]
+            key = "with_figure" if figure else "no_figure"
+            results[key] = {
+                "second_run_s": round(walls[0], 3),
+                "median_s": round(statistics.median(walls), 3),
+                "runs_s": [round(w, 3) for w in walls],
+                "in_process_timings_s": inner,
+                "cells": data["cells"],
+                "waypoints": data["waypoint_count"],
+            }
+        if args.importtime or results["with_figure"]["second_run_s"] > TARGET_S:
+            breakdown = import_breakdown(command(args.map, Path(tmp) / "imp", figure=True))
+
+    meta = {
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus",
+        "python": platform.python_version(),
+        "map": str(args.map.relative_to(REPO)) if args.map.is_relative_to(REPO) else str(args.map),
+        "target_s": TARGET_S,
+    }
+    report = {"meta": meta, "results": results, "slowest_imports_s": breakdown}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench_cli.json").write_text(json.dumps(report, indent=2) + "\n")
+    lines = [
+        "# `missionctl plan` process wall time",
+        "",
+        f"{meta['date']}, {meta['machine']}, Python {meta['python']}, map `{meta['map']}` "
+        f"(longest .scen query, r = 1 m, margin 1.5 m, mode local). Target < {TARGET_S} s.",
+        "",
+        "| run | 2nd run (warm cache) s | median s | in-process load / inflate / plan / "
+        "build / write / figure ms |",
+        "|---|---|---|---|",
+    ]
+    for key, r in results.items():
+        t = r["in_process_timings_s"]
+        stages = " / ".join(f"{t.get(s, 0) * 1000:.0f}" for s in
+                            ("load", "inflate", "plan", "build", "write", "figure"))
+        lines.append(f"| {key} | {r['second_run_s']} | {r['median_s']} | {stages} |")
+    if breakdown:
+        lines += ["", "Slowest imports (cumulative, `python -X importtime`):", ""]
+        lines += [f"- `{name}`: {seconds:.3f} s" for name, seconds in breakdown]
+    (args.out / "bench_cli.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
