@@ -1,5 +1,7 @@
 # A 128 m x 128 m crop of the MovingAI Berlin_0_512 street map (rows 200..327, columns
-# 120..247; 1 m cells): fly between buildings from one street corner to another and back.
+# 120..247; 1 m cells): fly between the buildings from one street corner to another and land.
+# (Not RTL: RTL flies a straight line home at the RTL altitude, through the buildings of this
+# 2-D map.)
 name: city_block
 description: Street canyon flight through a Berlin city block (MovingAI crop)
 map: maps/city_block.map
@@ -22,6 +24,6 @@ start: [2, 2]
 goals:
   - [120, 120]
 firmware: ardupilot
-end_action: rtl
+end_action: land
 link:
   profile: ardupilot

@@ -1,7 +1,8 @@
-# One 1.5 m door in a wall across a 20 m x 12 m room (40 x 24 cells of 0.5 m). The drone
-# (0.6 m wide) fits through the door with 0.2 m to spare each side, but its full safety
-# distance D = 0.8 m does not fit: `uniform` inflation closes the door (no path), `obstacle`
-# and `local` keep its centre line open while the rest of the room keeps the full margin.
+# One 1.5 m door (3 cells) in a wall across a 20 m x 12 m room (40 x 24 cells of 0.5 m). The
+# drone (0.6 m wide) fits through the door with 0.45 m to spare each side, but its full safety
+# distance D = 0.8 m does not (the door's centre line has 0.75 m clearance, 2 D = 1.6 m would
+# be needed): `uniform` inflation closes the door (no path), `obstacle` and `local` keep its
+# centre line open while the rest of the room keeps the full margin.
 name: narrow_passage
 description: A door narrower than 2 D but wider than the drone
 map: maps/narrow_passage.map

@@ -1,7 +1,9 @@
 # The bundled default scenario for `missionctl demo`: a quadrotor inspects two rack aisles of a
-# 30 m x 20 m warehouse (60 x 40 cells of 0.5 m) and returns to the loading dock.
+# 30 m x 20 m warehouse (60 x 40 cells of 0.5 m) and flies back to the loading dock to land.
+# The way back is a planned leg (the last goal), not RTL: RTL flies a straight line at the
+# RTL altitude, which indoors would cross the racks.
 name: warehouse
-description: Two-stop rack inspection in a small warehouse, return to launch
+description: Two-stop rack inspection in a small warehouse, back to the dock
 map: maps/warehouse.map
 resolution_m: 0.5
 georef:
@@ -22,8 +24,9 @@ start: [4, 20]                   # loading dock
 goals:
   - [45, 13]                     # aisle 2, east block
   - [25, 25]                     # aisle 4, west block
+  - [5, 20]                      # back to the loading dock
 firmware: px4
-end_action: rtl
+end_action: land
 hold_s: 1
 link:
   connect: udpout:127.0.0.1:14550
