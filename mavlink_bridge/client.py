@@ -206,8 +206,19 @@ class MissionClient:
             raise BridgeValueError(f"upload needs a Mission, got {type(mission).__name__}")
         start = self.clock()
         plan = mission.for_firmware(self.firmware)
-        parts = [(kind, plan.items_of_type(kind)) for kind in _PARTS]
-        parts = [(kind, items) for kind, items in parts if items or kind == MissionType.MISSION]
+        # Only the parts the plan has: a fence-only plan must not wipe the vehicle's mission
+        # (an ArduPilot mission with nothing but the home placeholder counts as absent).
+        parts = [
+            (kind, plan.items_of_type(kind))
+            for kind, present in (
+                (MissionType.MISSION, plan.real_items),
+                (MissionType.FENCE, plan.fence),
+                (MissionType.RALLY, plan.rally),
+            )
+            if present
+        ]
+        if not parts:
+            raise BridgeValueError("the plan has no mission, fence or rally items to upload")
         total = sum(len(items) for _, items in parts)
         offset = 0
         transfers: list[TransferResult] = []
