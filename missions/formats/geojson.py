@@ -238,7 +238,7 @@ def loads(data: bytes | str, *, source: str | None = None) -> Mission:
                 continue
             raise reader.fail(f"{pointer}/properties", "expected an object or null")
         role = properties.get("role")
-        if role not in _ROLES:
+        if not isinstance(role, str) or role not in _ROLES:
             continue  # the route, fence polygons and anything a GIS tool added
         name, kind = _ROLES[role]
         item = _read_item(reader, properties, f"{pointer}/properties", kind)

@@ -18,9 +18,17 @@ def inflated_grid(blocked: np.ndarray, resolution_m: float, drone: DroneSpec, ed
     zeros = np.zeros(blocked.shape)
     labels = np.zeros(blocked.shape, dtype=np.int32)
     return InflatedGrid(
-        grid=grid, drone=drone, mode="none", edge=edge, clearance_m=clearance,
-        required_m=zeros, traversable=~blocked, coefficient=zeros, obstacle_labels=labels,
-        obstacle_coefficients=np.zeros(1), body_fits=(~blocked) & (clearance >= drone.radius_m),
+        grid=grid,
+        drone=drone,
+        mode="none",
+        edge=edge,
+        clearance_m=clearance,
+        required_m=zeros,
+        traversable=~blocked,
+        coefficient=zeros,
+        obstacle_labels=labels,
+        obstacle_coefficients=np.zeros(1),
+        body_fits=(~blocked) & (clearance >= drone.radius_m),
     )
 
 
@@ -30,10 +38,17 @@ def grid_path(waypoints, resolution_m: float) -> GridPath:
     empty = np.zeros((0, 2), dtype=np.int64)
     length = float(np.hypot(*np.diff(wp, axis=0).T).sum()) if len(wp) > 1 else 0.0
     return GridPath(
-        cells=empty, jump_points=empty, waypoints=wp, waypoint_clearance_m=np.zeros(len(wp)),
-        length_cells=length, length_m=length * resolution_m,
-        waypoints_length_m=length * resolution_m, expansions=0, min_clearance_m=0.0,
-        resolution_m=resolution_m, mode="none",
+        cells=empty,
+        jump_points=empty,
+        waypoints=wp,
+        waypoint_clearance_m=np.zeros(len(wp)),
+        length_cells=length,
+        length_m=length * resolution_m,
+        waypoints_length_m=length * resolution_m,
+        expansions=0,
+        min_clearance_m=0.0,
+        resolution_m=resolution_m,
+        mode="none",
     )
 
 
@@ -43,7 +58,8 @@ def block_world(resolution_m: float = 1.0, radius_m: float = 0.5):
     blocked[9:11, 9:11] = True
     drone = DroneSpec(radius_m=radius_m, safety_margin_m=0.2)
     inflated = inflated_grid(blocked, resolution_m, drone)
-    georef = GeoReference(**ORIGIN, resolution_m=resolution_m, map_height_cells=20,
-                          home_alt_amsl_m=488.0)
+    georef = GeoReference(
+        **ORIGIN, resolution_m=resolution_m, map_height_cells=20, home_alt_amsl_m=488.0
+    )
     path = grid_path([[2, 12], [12, 12], [12, 2]], resolution_m)
     return inflated, georef, drone, path

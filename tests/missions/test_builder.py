@@ -11,14 +11,16 @@ from missions import (
     Command,
     FlightSettings,
     Frame,
+    GeoReference,
     MissionType,
     MissionValueError,
     build_mission,
 )
 from missions.model import deg_to_e7
+from planner import DroneSpec
 from planner.clearance import point_clearance_m
 
-from ._helpers import block_world, grid_path
+from ._helpers import ORIGIN, block_world, grid_path, inflated_grid
 
 NAN = float("nan")
 
@@ -30,8 +32,18 @@ def _e7(georef, xy):
 
 def _fields(item):
     return (
-        item.seq, item.frame, item.command, item.current, item.autocontinue,
-        item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z,
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
         item.mission_type,
     )
 
@@ -50,8 +62,12 @@ def _same(actual, expected):
 def test_every_item_field_is_pinned_for_both_flavours(firmware, shift, end_action):
     inflated, georef, drone, path = block_world()
     settings = FlightSettings(
-        cruise_alt_m=12.0, cruise_speed_m_s=4.0, firmware=firmware, end_action=end_action,
-        takeoff_alt_m=6.0, fence="none",
+        cruise_alt_m=12.0,
+        cruise_speed_m_s=4.0,
+        firmware=firmware,
+        end_action=end_action,
+        takeoff_alt_m=6.0,
+        fence="none",
     )
     mission = build_mission(path, inflated, georef, drone, settings)
     sx, sy = _e7(georef, (2, 12))
@@ -82,15 +98,21 @@ def test_every_item_field_is_pinned_for_both_flavours(firmware, shift, end_actio
     assert 0.1 <= corner_r <= 5.0 and 0.1 <= goal_r <= 5.0
     assert mission.planned_home.alt_amsl_m == 488.0
     assert (deg_to_e7(mission.planned_home.lat_deg), deg_to_e7(mission.planned_home.lon_deg)) == (
-        sx, sy,
+        sx,
+        sy,
     )
 
 
 def test_ardupilot_mission_is_the_px4_mission_with_the_home_placeholder():
     inflated, georef, drone, path = block_world()
-    px4 = build_mission(path, inflated, georef, drone, FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3))
+    px4 = build_mission(
+        path, inflated, georef, drone, FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3)
+    )
     ardu = build_mission(
-        path, inflated, georef, drone,
+        path,
+        inflated,
+        georef,
+        drone,
         FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, firmware="ardupilot"),
     )
     assert ardu.items == px4.for_firmware("ardupilot").items
@@ -106,8 +128,24 @@ def test_fence_vertex_items_are_pinned():
     assert len(mission.fence) == 4
     for seq, (item, corner) in enumerate(zip(mission.fence, corners, strict=True)):
         x, y = _e7(georef, corner)
-        _same(_fields(item), (seq, int(Frame.GLOBAL), 5001, 0, 1, 4.0, 0.0, 0.0, 0.0, x, y, 0.0,
-                              int(MissionType.FENCE)))
+        _same(
+            _fields(item),
+            (
+                seq,
+                int(Frame.GLOBAL),
+                5001,
+                0,
+                1,
+                4.0,
+                0.0,
+                0.0,
+                0.0,
+                x,
+                y,
+                0.0,
+                int(MissionType.FENCE),
+            ),
+        )
 
 
 def _brute_force_safe_radius(inflated, prev_xy, corner_xy, next_xy, radius_m):
@@ -157,7 +195,10 @@ def test_tight_corner_is_clamped_to_the_minimum_and_reported():
     # The corner at (11.2, 11.2) is 0.9 m from the obstacle corner: slack 0.4 - 0.5 < 0.
     path = grid_path([[2, 11.2], [11.2, 11.2], [11.2, 2]], 1.0)
     mission = build_mission(
-        path, inflated, georef, drone,
+        path,
+        inflated,
+        georef,
+        drone,
         FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, min_acceptance_radius_m=0.15),
     )
     assert mission.items[2].param2 == pytest.approx(0.15)
@@ -169,7 +210,10 @@ def test_open_space_radius_is_capped_at_the_maximum():
     inflated, georef, drone, _ = block_world()
     path = grid_path([[1, 18], [18, 18]], 1.0)
     mission = build_mission(
-        path, inflated, georef, drone,
+        path,
+        inflated,
+        georef,
+        drone,
         FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, max_acceptance_radius_m=2.0),
     )
     assert mission.items[2].param2 == 2.0
@@ -179,7 +223,10 @@ def test_open_space_radius_is_capped_at_the_maximum():
 def test_ardupilot_notes_give_the_largest_safe_wpnav_radius_in_cm():
     inflated, georef, drone, path = block_world()
     mission = build_mission(
-        path, inflated, georef, drone,
+        path,
+        inflated,
+        georef,
+        drone,
         FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, firmware="ardupilot"),
     )
     note = next(n for n in mission.notes if "WPNAV_RADIUS" in n)
@@ -192,7 +239,10 @@ def test_ardupilot_notes_give_the_largest_safe_wpnav_radius_in_cm():
 def test_rtl_end_action_warns_that_rtl_does_not_follow_the_route():
     inflated, georef, drone, path = block_world()
     mission = build_mission(
-        path, inflated, georef, drone,
+        path,
+        inflated,
+        georef,
+        drone,
         FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, end_action="rtl"),
     )
     assert any("NOT along the planned route" in n for n in mission.notes)
@@ -206,7 +256,10 @@ def test_multi_leg_joins_without_duplicates_and_holds_at_intermediate_goals():
         grid_path([[12, 2], [3, 2], [3, 5]], 1.0),
     ]
     mission = build_mission(
-        legs, inflated, georef, drone,
+        legs,
+        inflated,
+        georef,
+        drone,
         FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, hold_s=4.0),
     )
     waypoints = [i for i in mission.items if i.command == Command.NAV_WAYPOINT]
@@ -220,17 +273,20 @@ def test_legs_that_do_not_chain_are_rejected():
     inflated, georef, drone, _ = block_world()
     legs = [grid_path([[2, 12], [12, 12]], 1.0), grid_path([[12, 13], [12, 2]], 1.0)]
     with pytest.raises(MissionValueError, match="leg 2 starts"):
-        build_mission(legs, inflated, georef, drone, FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3))
+        build_mission(
+            legs, inflated, georef, drone, FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3)
+        )
 
 
 def test_georef_that_does_not_match_the_grid_is_rejected():
-    inflated, georef, drone, path = block_world()
-    from missions import GeoReference
-
-    other = GeoReference(origin_lat_deg=47.0, origin_lon_deg=8.0, resolution_m=1.0,
-                         map_height_cells=21)
+    inflated, _, drone, path = block_world()
+    other = GeoReference(
+        origin_lat_deg=47.0, origin_lon_deg=8.0, resolution_m=1.0, map_height_cells=21
+    )
     with pytest.raises(MissionValueError, match="rows"):
-        build_mission(path, inflated, other, drone, FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3))
+        build_mission(
+            path, inflated, other, drone, FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3)
+        )
 
 
 @pytest.mark.parametrize(
@@ -253,10 +309,6 @@ def test_bad_flight_settings_are_rejected(overrides):
 
 
 def test_obstacle_fence_adds_an_exclusion_polygon_the_route_does_not_enter():
-    from ._helpers import ORIGIN, inflated_grid
-    from missions import GeoReference
-    from planner import DroneSpec
-
     blocked = np.zeros((20, 20), dtype=bool)
     blocked[7:12, 7:12] = True  # 25 cells: above the 16-cell threshold
     drone = DroneSpec(radius_m=0.5)
@@ -264,7 +316,10 @@ def test_obstacle_fence_adds_an_exclusion_polygon_the_route_does_not_enter():
     georef = GeoReference(**ORIGIN, resolution_m=1.0, map_height_cells=20)
     path = grid_path([[2, 14], [14, 14], [14, 2]], 1.0)
     mission = build_mission(
-        path, inflated, georef, drone,
+        path,
+        inflated,
+        georef,
+        drone,
         FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, fence="obstacles"),
     )
     commands = [i.command for i in mission.fence]

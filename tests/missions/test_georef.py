@@ -86,8 +86,12 @@ def test_wgs84_to_cell_to_wgs84_within_a_millimetre_at_10_km(
     lat0, lon0, rotation, bearing, distance, alt
 ):
     g = GeoReference(
-        origin_lat_deg=lat0, origin_lon_deg=lon0, resolution_m=0.25, map_height_cells=4000,
-        rotation_deg=rotation, home_alt_amsl_m=alt,
+        origin_lat_deg=lat0,
+        origin_lon_deg=lon0,
+        resolution_m=0.25,
+        map_height_cells=4000,
+        rotation_deg=rotation,
+        home_alt_amsl_m=alt,
     )
     b = math.radians(bearing)
     lat, lon, _ = pymap3d.enu2geodetic(
@@ -99,9 +103,10 @@ def test_wgs84_to_cell_to_wgs84_within_a_millimetre_at_10_km(
 
 
 def test_antimeridian_longitudes_stay_in_range():
-    g = GeoReference(origin_lat_deg=-17.0, origin_lon_deg=179.99, resolution_m=1.0,
-                     map_height_cells=10)
-    lat, lon = g.cell_to_geodetic([[5000.0, 9.0]])
+    g = GeoReference(
+        origin_lat_deg=-17.0, origin_lon_deg=179.99, resolution_m=1.0, map_height_cells=10
+    )
+    _, lon = g.cell_to_geodetic([[5000.0, 9.0]])
     assert -180.0 <= lon[0] <= -179.9
 
 
