@@ -137,6 +137,13 @@ class LoopbackAutopilot:
         HEARTBEAT (and MISSION_CURRENT) rate.
     link_id : int
         Signing link id used for outgoing packets.
+    udp_peers : {"last", "all"}
+        UDP only. ``"last"`` (default): reply to the last address heard from, like a SITL
+        "udpin" port. ``"all"``: send to every address heard from in the last
+        `peer_timeout_s`, like a telemetry radio or mavlink-router shared by several ground
+        stations (MAVSDK and our bridge on one vehicle).
+    peer_timeout_s : float
+        How long a silent UDP peer keeps receiving with ``udp_peers="all"``.
     """
 
     def __init__(
@@ -155,6 +162,8 @@ class LoopbackAutopilot:
         tick_hz: float = 20.0,
         heartbeat_hz: float = 1.0,
         link_id: int = 0,
+        udp_peers: str = "last",
+        peer_timeout_s: float = 10.0,
     ) -> None:
         if profile not in PROFILES:
             raise ValueError(f"profile must be one of {PROFILES}, got {profile!r}")
@@ -170,7 +179,12 @@ class LoopbackAutopilot:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         if not (isinstance(not_ready_s, (int, float)) and not_ready_s >= 0):
             raise ValueError(f"not_ready_s must be >= 0, got {not_ready_s!r}")
+        if udp_peers not in ("last", "all"):
+            raise ValueError(f"udp_peers must be 'last' or 'all', got {udp_peers!r}")
         self._scheme, self._host, self._port = _parse_listen(listen)
+        self._all_peers = udp_peers == "all"
+        self._peer_timeout_s = float(peer_timeout_s)
+        self._peers: dict[tuple[str, int], float] = {}  # address -> last heard (clock)
         self.profile = profile
         self.system_id = system_id
         self.component_id = component_id
@@ -352,6 +366,7 @@ class LoopbackAutopilot:
                 accepted = self._gate.feed(PacketGate.new_parser(), data, datagram=True)
                 if accepted:
                     self._peer = addr
+                    self._peers[addr] = self._clock()
                 for message in accepted:
                     self._dispatch(message)
         elif sock is self._sock:  # TCP listener: newest client replaces the old one
@@ -381,8 +396,18 @@ class LoopbackAutopilot:
     def _write(self, data: bytes) -> None:
         try:
             if self._scheme == "udp":
-                if self._peer is not None and self._sock is not None:
-                    self._sock.sendto(data, self._peer)
+                if self._sock is None:
+                    return
+                if not self._all_peers:
+                    if self._peer is not None:
+                        self._sock.sendto(data, self._peer)
+                    return
+                now = self._clock()
+                for addr, heard in list(self._peers.items()):
+                    if now - heard > self._peer_timeout_s:
+                        del self._peers[addr]
+                    else:
+                        self._sock.sendto(data, addr)
             elif self._conn is not None:
                 self._conn.sendall(data)
         except OSError:

@@ -1,0 +1,126 @@
+"""MAVSDK (the C++ core, via its ctypes binding) against our loopback autopilot.
+
+The proof that the loopback speaks the protocol as others understand it, not only as our own
+client does: MAVSDK uploads and downloads through it, and missions cross between MAVSDK and our
+bridge in both directions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+from loopback_helpers import fence_polygon, rally_points, waypoints
+from mavsdk import ComponentType, Configuration, Mavsdk  # a declared test dependency
+from mavsdk.plugins.mission_raw import MissionItem as RawItem
+from mavsdk.plugins.mission_raw import MissionRaw
+
+from mavlink_bridge import connect, download_mission, upload_mission
+from mavlink_bridge.loopback import LoopbackAutopilot
+from mavlink_bridge.vehicle import StationaryVehicle
+from missions.items import MissionItem
+from missions.mission import HomePosition, Mission
+
+HOME = HomePosition(lat_deg=47.3977, lon_deg=8.5456, alt_amsl_m=488.0)
+PROFILES = ("px4", "ardupilot")
+
+
+def to_raw(item: MissionItem) -> RawItem:
+    return RawItem(
+        item.seq, item.frame, item.command, item.current, item.autocontinue,
+        item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z,
+        item.mission_type,
+    )  # fmt: skip
+
+
+def from_raw(raw: RawItem) -> MissionItem:
+    return MissionItem(
+        seq=raw.seq, frame=raw.frame, command=raw.command, current=raw.current,
+        autocontinue=raw.autocontinue, param1=raw.param1, param2=raw.param2,
+        param3=raw.param3, param4=raw.param4, x=raw.x, y=raw.y, z=raw.z,
+        mission_type=raw.mission_type,
+    )  # fmt: skip
+
+
+def ardupilot_view(item: MissionItem) -> MissionItem:
+    """ArduPilot's documented readback: frame 6 -> 3, NaN -> 0.0, autocontinue 1, current 0."""
+    params = [0.0 if math.isnan(p) else p for p in item.params]
+    return replace(
+        item, frame={6: 3, 5: 0}.get(item.frame, item.frame), current=0, autocontinue=1,
+        param1=params[0], param2=params[1], param3=params[2], param4=params[3],
+    )  # fmt: skip
+
+
+def home_item() -> MissionItem:
+    return MissionItem(seq=0, frame=0, command=16, x=473977000, y=85456000, z=488.0)
+
+
+# One vehicle and one MAVSDK instance per profile for the module: MAVSDK's discovery takes a
+# second, and every test overwrites what it reads back.
+@pytest.fixture(scope="module", params=PROFILES)
+def vehicle(request):
+    model = StationaryVehicle(home=HOME)
+    # MAVSDK and our bridge share the vehicle, as two GCSs on one radio link would.
+    with LoopbackAutopilot(request.param, vehicle=model, udp_peers="all") as autopilot:
+        yield autopilot
+
+
+@pytest.fixture(scope="module")
+def mission_raw(vehicle):
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        assert sdk.add_any_connection(f"udpout://127.0.0.1:{vehicle.port}") == 0
+        system = sdk.first_autopilot(10.0)
+        assert system is not None, "MAVSDK did not discover the loopback autopilot"
+        yield MissionRaw(system)
+    finally:
+        sdk.destroy()
+
+
+def test_mavsdk_upload_then_download_is_equal_item_for_item(vehicle, mission_raw):
+    items = waypoints(25)  # MAVSDK insists on exactly one item with current = 1
+    mission_raw.upload_mission([to_raw(i) for i in items])
+    back = [from_raw(r) for r in mission_raw.download_mission()]
+    if vehicle.profile == "px4":
+        assert back == items
+    else:  # ArduPilot: its home at 0, then the items as ArduPilot stores them
+        assert back[0] == home_item()
+        assert back[1:] == [ardupilot_view(i) for i in items[1:]]
+    assert back == list(vehicle.stored(0))
+
+
+def test_mavsdk_geofence_and_rally_round_trip(vehicle, mission_raw):
+    fence, rally = fence_polygon(5), rally_points(3)
+    mission_raw.upload_geofence([to_raw(i) for i in fence])
+    mission_raw.upload_rally_points([to_raw(i) for i in rally])
+    expect = (lambda i: i) if vehicle.profile == "px4" else ardupilot_view
+    assert [from_raw(r) for r in mission_raw.download_geofence()] == [expect(i) for i in fence]
+    assert [from_raw(r) for r in mission_raw.download_rallypoints()] == [expect(i) for i in rally]
+
+
+def test_mission_uploaded_by_our_bridge_downloads_in_mavsdk(vehicle, mission_raw):
+    items = tuple(replace(i, current=0) for i in waypoints(12))
+    plan = Mission(items=items, firmware="px4", planned_home=HOME)
+    with connect(vehicle.address) as link:
+        result = upload_mission(link, plan)
+    assert result.verified
+    back = [from_raw(r) for r in mission_raw.download_mission()]
+    sent = plan.for_firmware(vehicle.profile).items
+    if vehicle.profile == "px4":
+        assert [replace(i, current=0) for i in back] == [replace(i, current=0) for i in sent]
+    else:
+        assert back[0] == home_item()
+        assert back[1:] == [ardupilot_view(i) for i in sent[1:]]
+
+
+def test_mission_uploaded_by_mavsdk_downloads_in_our_bridge(vehicle, mission_raw):
+    items = waypoints(9)
+    mission_raw.upload_mission([to_raw(i) for i in items])
+    with connect(vehicle.address) as link:
+        result = download_mission(link)
+    assert list(result.items) == list(vehicle.stored(0))
+    if vehicle.profile == "px4":
+        assert list(result.items) == items
+    else:
+        assert list(result.mission.real_items) == [ardupilot_view(i) for i in items[1:]]
