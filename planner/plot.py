@@ -29,9 +29,15 @@ _CMAP = "viridis"
 _MAX_CELL_MARKERS = 3000
 
 
-def _block_reduce(blocked, band, k, f):
-    """Downsample by `f`: blocked if any cell is, else band if any is (mean k of its band)."""
-    h, w = blocked.shape
+# Raster categories, in display priority: a block shows its highest category.
+_CAT_FREE, _CAT_OPENED, _CAT_BAND, _CAT_OBSTACLE = 0, 1, 2, 3
+# How much white is mixed into the k colour of cells a reduced coefficient opened.
+_OPENED_TINT = 0.55
+
+
+def _block_reduce(cat, k, f):
+    """Downsample by `f`: each block takes its highest category and that category's mean k."""
+    h, w = cat.shape
     hp, wp = -(-h // f) * f, -(-w // f) * f
 
     def pad(a, fill):
@@ -39,32 +45,46 @@ def _block_reduce(blocked, band, k, f):
         out[:h, :w] = a
         return out.reshape(hp // f, f, wp // f, f)
 
-    b = pad(blocked, False).any(axis=(1, 3))
-    bd = pad(band, False)
-    count = bd.sum(axis=(1, 3))
-    ksum = np.where(bd, pad(k, 0.0), 0.0).sum(axis=(1, 3))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        kk = np.where(count > 0, ksum / np.maximum(count, 1), 0.0)
-    return b, (count > 0) & ~b, kk
+    c = pad(cat, _CAT_FREE)
+    top = c.max(axis=(1, 3))
+    mask = c == top[:, None, :, None]
+    ksum = np.where(mask, pad(k, 0.0), 0.0).sum(axis=(1, 3))
+    return top, ksum / np.maximum(mask.sum(axis=(1, 3)), 1)
+
+
+def _categories(inflated):
+    """Obstacle, safety band (free but not traversable), cells opened by a k < 1, free."""
+    blocked = np.asarray(inflated.grid.blocked, dtype=bool)
+    cat = np.full(blocked.shape, _CAT_FREE, dtype=np.int8)
+    k = np.asarray(inflated.coefficient, dtype=np.float64)
+    if inflated.mode != "none":
+        traversable = np.asarray(inflated.traversable, dtype=bool)
+        clearance = getattr(inflated, "clearance_m", None)
+        if clearance is not None:
+            # Traversable only because k < 1: without the reduction they would be band.
+            opened = traversable & (k < 1.0) & (np.asarray(clearance) < inflated.drone.inflation_m)
+            cat[opened] = _CAT_OPENED
+        cat[~blocked & ~traversable] = _CAT_BAND
+    cat[blocked] = _CAT_OBSTACLE
+    return cat, k
 
 
 def _raster(inflated, max_pixels, norm, cmap):
-    blocked = np.asarray(inflated.grid.blocked, dtype=bool)
-    if inflated.mode == "none":
-        band = np.zeros_like(blocked)
-    else:
-        band = ~blocked & ~np.asarray(inflated.traversable, dtype=bool)
-    k = np.asarray(inflated.coefficient, dtype=np.float64)
-    h, w = blocked.shape
+    cat, k = _categories(inflated)
+    h, w = cat.shape
     f = max(1, math.ceil(max(h, w) / max_pixels))
     if f > 1:
-        blocked, band, k = _block_reduce(blocked, band, k, f)
-    rgba = np.empty((*blocked.shape, 4), dtype=np.float64)
+        cat, k = _block_reduce(cat, k, f)
+    rgba = np.empty((*cat.shape, 4), dtype=np.float64)
     rgba[:] = _FREE
+    band = cat == _CAT_BAND
     if band.any():
         rgba[band] = cmap(norm(k[band]))
-    rgba[blocked] = _OBSTACLE
-    return rgba, f
+    opened = cat == _CAT_OPENED
+    if opened.any():
+        rgba[opened] = (1.0 - _OPENED_TINT) * cmap(norm(k[opened])) + _OPENED_TINT * np.array(_FREE)
+    rgba[cat == _CAT_OBSTACLE] = _OBSTACLE
+    return rgba, f, bool(opened.any())
 
 
 def plot_plan(
@@ -121,7 +141,7 @@ def plot_plan(
     kmin = float(drone.min_coefficient)
     norm = Normalize(vmin=min(kmin, 1.0 - 1e-6), vmax=1.0)
     cmap = colormaps[_CMAP]
-    rgba, factor = _raster(inflated, max_pixels, norm, cmap)
+    rgba, factor, any_opened = _raster(inflated, max_pixels, norm, cmap)
 
     aspect = h / w
     fig_w = 8.0
@@ -140,6 +160,9 @@ def plot_plan(
     handles = [Patch(facecolor="black", label="obstacle")]
     if inflated.mode != "none":
         handles.append(Patch(facecolor=cmap(norm(1.0)), label="safety band (colour = k)"))
+    if any_opened:
+        tint = (1.0 - _OPENED_TINT) * np.array(cmap(norm(kmin))) + _OPENED_TINT
+        handles.append(Patch(facecolor=tuple(tint), label="opened by k < 1 (tinted)"))
     lw = 1.6 if max(h, w) < 400 else 1.0
     ms = max(2.0, min(8.0, 300.0 / max(h, w)))
 
