@@ -65,6 +65,7 @@ CancelCheck = Callable[[], bool]
 _ACCEPTED = mavlink.MAV_MISSION_ACCEPTED
 _INVALID_SEQUENCE = mavlink.MAV_MISSION_INVALID_SEQUENCE
 _NO_SPACE = mavlink.MAV_MISSION_NO_SPACE
+_ERROR = mavlink.MAV_MISSION_ERROR
 _CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
 _CMD_SET_MISSION_CURRENT = mavlink.MAV_CMD_DO_SET_MISSION_CURRENT
 # ArduPilot's MissionItemProtocol: GCS_SEND_TEXT(..., "Only %u items are supported", max_items())
@@ -363,11 +364,11 @@ class _Session:
             error.vehicle_text = text
         return error
 
-    def timeout(self, step: str, seq: int | None, retries: int) -> TransferTimeout:
+    def timeout(self, step: str, seq: int | None, retries: int, hint: str = "") -> TransferTimeout:
         return TransferTimeout(
             f"{mission_type_name(self.mission_type)} {self.operation}: no answer from system "
             f"{self.target.system} while waiting for {step} after {retries} retries "
-            f"({self.clock() - self.started:.1f} s)",
+            f"({self.clock() - self.started:.1f} s){hint}",
             operation=self.operation,
             step=step,
             seq=seq,
@@ -482,6 +483,8 @@ def upload_items(
     total_retries = 0
     not_ready_since: float | None = None
     not_ready_attempts = 0
+    resent_last_item = False  # we repeated items[count - 1] after a timeout
+    final_ack_hint = ""
     step_deadline = clock() + config.timeout_s
     progress_deadline = clock() + config.stall_s
 
@@ -496,13 +499,14 @@ def upload_items(
         message = s.next(min(step_deadline, progress_deadline), _UPLOAD_TYPES)
         now = clock()
         if message is None:
-            if now >= progress_deadline and in_items:
-                raise s.timeout(waiting_for(), highest, retries)
-            if retries >= config.max_retries:
-                raise s.timeout(waiting_for(), highest if in_items else None, retries)
+            stalled = now >= progress_deadline and in_items
+            if stalled or retries >= config.max_retries:
+                seq = highest if in_items else None
+                raise s.timeout(waiting_for(), seq, retries, final_ack_hint)
             retries += 1
             total_retries += 1
             s.send(last_sent)
+            resent_last_item = in_items and highest == count - 1
             step_deadline = now + config.timeout_s
             if not in_items:
                 progress_deadline = now + config.stall_s
@@ -535,6 +539,7 @@ def upload_items(
                 items[seq], target_system=target.system, target_component=target.component
             )
             s.send(last_sent)
+            resent_last_item = False
             step_deadline = now + config.timeout_s
             continue
 
@@ -564,6 +569,15 @@ def upload_items(
             )
         if result == _INVALID_SEQUENCE and in_items:
             # ArduPilot's answer to a duplicated item; the transfer goes on (see module doc).
+            continue
+        if result == _ERROR and resent_last_item and firmware == "ardupilot":
+            # ArduPilot answers an item outside an upload with ERROR: this is the answer to our
+            # repeat of the last item, so its final ACCEPTED was lost. That is not a success we
+            # may report, but not the vehicle rejecting the plan either.
+            final_ack_hint = (
+                "; the vehicle answered the repeated last item with MAV_MISSION_ERROR, so its "
+                "final ACK was probably lost: download the mission to see what it holds"
+            )
             continue
         if result == _NO_SPACE and not in_items and count > 0:
             match = s.wait_text(_CAPACITY_TEXT)

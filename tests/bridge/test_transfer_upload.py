@@ -398,3 +398,25 @@ def test_upload_rejects_misnumbered_items_before_sending():
     with pytest.raises(BridgeValueError):
         upload_items(vehicle, items, target=target, clock=clock, mission_type=255)
     assert vehicle.sent == []
+
+
+def test_ardupilot_lost_final_ack_is_a_timeout_that_says_so_not_a_rejection():
+    # ArduPilot answers an item that arrives after the upload ended with MAV_MISSION_ERROR.
+    clock, vehicle, target = rig(deprecated_requests=True)
+    vehicle.drop_down.append([kind("MISSION_ACK", type=ACCEPTED), 1])
+
+    def on_item(v, message):
+        if v.upload is None:
+            v.ack(mavlink.MAV_MISSION_ERROR, message.mission_type)
+        else:
+            type(v).on_mission_item_int(v, message)
+
+    vehicle.handlers["MISSION_ITEM_INT"] = on_item
+    config = TransferConfig(timeout_s=0.3, max_retries=2)
+    with pytest.raises(TransferTimeout) as info:
+        upload_items(
+            vehicle, make_items(3), target=target, clock=clock, config=config, firmware="ardupilot"
+        )
+    assert "final ACK was probably lost" in str(info.value)
+    assert "final MISSION_ACK" in info.value.step
+    assert len(vehicle.stored[0]) == 3  # it did store the plan; we just cannot claim it
