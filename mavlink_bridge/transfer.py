@@ -286,8 +286,6 @@ class _Session:
                 continue
             if kind == "STATUSTEXT":
                 self.texts.append((self.clock(), _statustext(message)))
-                if kind not in types:
-                    continue
             if kind not in types:
                 continue
             if (
@@ -299,13 +297,13 @@ class _Session:
                 continue
             return message
 
-    def wait_text(self, pattern: re.Pattern[str]) -> re.Match[str] | None:
-        """A recent STATUSTEXT matching `pattern`, waiting up to the grace period for it."""
+    def wait_text(self, pattern: re.Pattern[str], since: float) -> re.Match[str] | None:
+        """A STATUSTEXT matching `pattern` received after `since`, waiting up to the grace
+        period for it (ArduPilot sends the explanation right after the ACK)."""
         deadline = self.clock() + self.config.statustext_grace_s
         while True:
-            now = self.clock()
             for stamp, text in reversed(self.texts):
-                if now - stamp <= _TEXT_MEMORY_S and (match := pattern.search(text)):
+                if stamp >= since and (match := pattern.search(text)):
                     return match
             if self.next(deadline, frozenset({"STATUSTEXT"})) is None:
                 return None
@@ -343,8 +341,10 @@ class _Session:
 
     def check_cancel(self) -> None:
         if self.cancel is not None and self.cancel():
-            # Spec "Canceling Operations": answer with MISSION_ACK OPERATION_CANCELLED.
-            self.ack(_CANCELLED)
+            if self.operation in ("upload", "download"):
+                # Spec "Canceling Operations": answer with MISSION_ACK OPERATION_CANCELLED so
+                # the vehicle returns to idle (clear and set-current have no transfer state).
+                self.ack(_CANCELLED)
             raise TransferCancelled(
                 f"{mission_type_name(self.mission_type)} {self.operation} cancelled after "
                 f"{self.done} of {self.total} items",
@@ -475,6 +475,7 @@ def upload_items(
     count_message = mavlink.MAVLink_mission_count_message(
         target.system, target.component, count, mission_type
     )
+    count_sent_at = clock()
     s.send(count_message)
     last_sent = count_message
     in_items = False  # False: waiting for the first request (or the ACK of count 0)
@@ -580,7 +581,7 @@ def upload_items(
             )
             continue
         if result == _NO_SPACE and not in_items and count > 0:
-            match = s.wait_text(_CAPACITY_TEXT)
+            match = s.wait_text(_CAPACITY_TEXT, since=count_sent_at)
             capacity = int(match.group(1)) if match else None
             if capacity or (capacity is None and firmware != "ardupilot"):
                 raise MissionNoSpace(
@@ -598,6 +599,7 @@ def upload_items(
                     attempts=not_ready_attempts,
                 )
             s.idle_until(now + config.not_ready_retry_s)
+            count_sent_at = clock()
             s.send(count_message)
             last_sent = count_message
             retries = 0
@@ -605,7 +607,7 @@ def upload_items(
             progress_deadline = clock() + config.stall_s
             continue
         if not in_items:
-            s.wait_text(re.compile("."))  # let the explanation (if any) arrive
+            s.wait_text(re.compile("."), since=count_sent_at)  # let an explanation arrive
         raise s.rejected(result, highest if in_items else None)
 
 

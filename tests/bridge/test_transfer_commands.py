@@ -205,3 +205,17 @@ def test_target_validation():
         Target(system=1, component=300)
     with pytest.raises(E.BridgeValueError):
         set_current_item(rig()[1], -1, target=Target(system=1))
+
+
+def test_cancelling_a_clear_sends_no_mission_ack():
+    clock, vehicle, target = rig()
+    vehicle.drop_up.append([kind("MISSION_CLEAR_ALL"), 10**6])
+    calls = []
+
+    def cancel():
+        calls.append(clock())
+        return len(calls) > 3
+
+    with pytest.raises(E.TransferCancelled):
+        clear_items(vehicle, target=target, clock=clock, cancel=cancel)
+    assert vehicle.sent_of("MISSION_ACK") == []
