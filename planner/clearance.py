@@ -77,6 +77,22 @@ def _field(grid: OccupancyGrid, wall: bool) -> np.ndarray:
     return field
 
 
+def _adopt_field(grid: OccupancyGrid, wall: bool, field_cells: np.ndarray) -> None:
+    """Seed the cache with an exact centre field (cells) computed elsewhere.
+
+    `planner.inflation` already holds the same exact field (`planner.distance`); adopting it
+    saves every query on that grid one full-map transform.
+    """
+    field = np.ascontiguousarray(field_cells, dtype=np.float64)
+    field.setflags(write=False)
+    blocked = grid.blocked
+    with _cache_lock:
+        _cache[(id(blocked), wall)] = (weakref.ref(blocked), field)
+        _cache.move_to_end((id(blocked), wall))
+        while len(_cache) > _CACHE_SIZE:
+            _cache.popitem(last=False)
+
+
 def _points(points_xy, name: str) -> np.ndarray:
     pts = np.asarray(points_xy, dtype=np.float64)
     if pts.ndim == 1 and pts.shape[0] == 2:
