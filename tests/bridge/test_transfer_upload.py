@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import random
 import threading
 
 import pytest
 from gcs_fakes import kind, make_items, rig
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.errors import (
+    BridgeError,
     BridgeValueError,
     InvalidParamError,
     MissionNoSpace,
@@ -420,3 +424,33 @@ def test_ardupilot_lost_final_ack_is_a_timeout_that_says_so_not_a_rejection():
     assert "final ACK was probably lost" in str(info.value)
     assert "final MISSION_ACK" in info.value.step
     assert len(vehicle.stored[0]) == 3  # it did store the plan; we just cannot claim it
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(0, 12),
+    loss_up=st.floats(0.0, 0.5),
+    loss_down=st.floats(0.0, 0.5),
+    dup_down=st.floats(0.0, 0.3),
+    ardupilot=st.booleans(),
+)
+def test_upload_over_any_lossy_link_succeeds_only_with_the_plan_stored(
+    seed, n, loss_up, loss_down, dup_down, ardupilot
+):
+    # Whatever is lost or duplicated, an upload either returns with exactly our items stored
+    # or raises one of our errors; it never reports success for something else.
+    clock, vehicle, target = rig(
+        deprecated_requests=ardupilot, ardupilot_duplicates=ardupilot, rerequest_s=0.25
+    )
+    rng = random.Random(seed)
+    vehicle.drop_up.append([lambda _m: rng.random() < loss_up, 10**9])
+    vehicle.drop_down.append([lambda _m: rng.random() < loss_down, 10**9])
+    vehicle.dup_down.append([lambda _m: rng.random() < dup_down, 10**9])
+    items = make_items(n)
+    firmware = "ardupilot" if ardupilot else "px4"
+    try:
+        result = upload_items(vehicle, items, target=target, clock=clock, firmware=firmware)
+    except BridgeError:
+        return
+    assert tuple(vehicle.stored[0]) == items and result.items == items
