@@ -26,6 +26,7 @@ class Endpoints:
         self.gcs.bind(("127.0.0.1", 0))
         for sock in (self.vehicle, self.gcs):
             sock.settimeout(0.3)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
 
     @property
     def vehicle_address(self) -> str:
@@ -36,8 +37,8 @@ class Endpoints:
         self.gcs.close()
 
 
-def collect(sock: socket.socket, expected: int, timeout: float = 3.0) -> list[bytes]:
-    """Datagrams until `expected` arrived or the link went quiet for 0.3 s (bounded)."""
+def collect(sock: socket.socket, expected: int, timeout: float = 5.0) -> list[bytes]:
+    """Datagrams until `expected` arrived or the link went quiet for the socket's timeout."""
     got: list[bytes] = []
     deadline = time.monotonic() + timeout
     while len(got) < expected and time.monotonic() < deadline:
@@ -68,11 +69,6 @@ def paced_send(ends: Endpoints, relay: FaultyRelay, n: int, chunk: int = 100) ->
             taken.wait(0.001)
 
 
-def send_numbered(ends: Endpoints, port: int, n: int) -> None:
-    for i in range(n):
-        ends.gcs.sendto(i.to_bytes(4, "big") + b"payload", ("127.0.0.1", port))
-
-
 def test_loss_and_duplication_follow_the_seeded_probabilities(endpoints):
     n, loss, dup = 2000, 0.3, 0.1
     with FaultyRelay("127.0.0.1:0", endpoints.vehicle_address, loss=loss, dup=dup, seed=3) as r:
@@ -93,8 +89,11 @@ def test_loss_and_duplication_follow_the_seeded_probabilities(endpoints):
 def test_same_seed_same_faults_other_seed_other_faults(endpoints):
     def run(seed: int) -> list[int]:
         with FaultyRelay("127.0.0.1:0", endpoints.vehicle_address, loss=0.5, seed=seed) as r:
-            send_numbered(endpoints, r.port, 200)
-            got = collect(endpoints.vehicle, 200, timeout=2.0)
+            got: list[bytes] = []
+            reader = threading.Thread(target=lambda: got.extend(collect(endpoints.vehicle, 200)))
+            reader.start()
+            paced_send(endpoints, r, 200)
+            reader.join(10)
             expected = r.counters("uplink").sent
         assert len(got) == expected
         return [int.from_bytes(d[:4], "big") for d in got]
@@ -104,9 +103,16 @@ def test_same_seed_same_faults_other_seed_other_faults(endpoints):
 
 
 def test_reordering_holds_a_packet_until_after_the_next(endpoints):
-    with FaultyRelay("127.0.0.1:0", endpoints.vehicle_address, reorder=0.3, seed=5) as r:
-        send_numbered(endpoints, r.port, 300)
-        got = [int.from_bytes(d[:4], "big") for d in collect(endpoints.vehicle, 300)]
+    # A long hold limit: under CPU load a held packet must still wait for its successor.
+    spec = FaultSpec(reorder=0.3, reorder_hold_ms=1000.0)
+    with FaultyRelay("127.0.0.1:0", endpoints.vehicle_address, uplink=spec, seed=5) as r:
+        endpoints.vehicle.settimeout(1.5)  # the last packet may be held the full second
+        received: list[bytes] = []
+        reader = threading.Thread(target=lambda: received.extend(collect(endpoints.vehicle, 300)))
+        reader.start()
+        paced_send(endpoints, r, 300)
+        reader.join(10)
+        got = [int.from_bytes(d[:4], "big") for d in received]
         counts = r.counters("uplink")
     assert sorted(got) == list(range(300))  # nothing lost or duplicated
     assert counts.reordered > 30
