@@ -37,6 +37,10 @@ the variant Warthog and jps3d use):
   stops at the goal or at a cell from which either straight component jump finds a jump
   point.
 
+Without tables the diagonal jump stops at the first diagonal jump point (classic JPS); with
+tables it prunes intermediate jump points (see `_table_diagonal`). Both are optimal; their
+paths may differ among equal-length ones.
+
 All jumps are loops, never recursion, so a 20 000-cell corridor costs no stack.
 
 Jump tables (JPS+)
@@ -117,7 +121,12 @@ def _jump_straight(free: np.ndarray, n: int, step: int, side: int, goal: int) ->
 
 @njit(cache=True)
 def _jump_diagonal(free: np.ndarray, n: int, step_a: int, step_b: int, goal: int) -> int:
-    """Jump diagonally from `n` by ``step_a + step_b`` (two perpendicular straight offsets)."""
+    """Jump diagonally from `n` by ``step_a + step_b`` (two perpendicular straight offsets).
+
+    Stops at the first cell from which a straight component jump finds a jump point; that
+    cell becomes a node (no intermediate pruning: scanning on past it, as `_scan_diagonal`
+    would, costs O(length^2) on open maps without tables, and A* often never needs it).
+    """
     step = step_a + step_b
     while True:
         # No corner cutting: both orthogonal cells and the target must be free.
@@ -154,31 +163,89 @@ def _jump_straight_table(tables, n, nx, ny, d, gx, gy, goal, step) -> int:
 
 
 @njit(cache=True)
-def _jump_diagonal_table(tables, n, nx, ny, d, gx, gy, goal, step) -> int:
-    v = tables[n, d]
-    reach = _reach(v)
+def _relax(state, heap, size, gen, j, n, d, cost, goal, stride) -> int:
+    """Offer node `j`, reached from `n` by a route that ends with direction `d`."""
+    s = state[j]
+    if s.stamp != gen:
+        s.stamp = gen
+        s.g = cost
+        s.parent = n
+        s.arrived = d
+        return heap_push(heap, state, size, j, cost + _octile(j, goal, stride), cost)
+    if s.pos >= 0 and cost < s.g:
+        s.g = cost
+        s.parent = n
+        s.arrived = d
+        heap_decrease(heap, state, j, cost + _octile(j, goal, stride), cost)
+    return size
+
+
+@njit(cache=True)
+def _table_diagonal(tables, state, heap, size, gen, n, g_n, d, offset, goal, stride) -> int:
+    """Jump diagonally from `n` with the tables; offer every straight jump point on the way.
+
+    Intermediate pruning (Harabor & Grastien 2014): a diagonal cell whose straight component
+    jump finds a jump point is not pushed as a node of its own; the straight jump point is
+    offered directly as a successor of `n` (cost: octile distance, the route being diagonal
+    then straight) and the scan goes on to the next table stop. That saves a push, a pop and
+    a re-scan per such cell, and with O(1) jumps scanning on costs little. Between two table
+    stops the goal can only be seen from the cells on its row or column.
+    """
+    a = d - 4
+    b = (d - 3) & 3
+    step = offset[d]
     dx = DX[d]
     dy = DY[d]
     horizontal = 0 if dx > 0 else 2
     vertical = 1 if dy > 0 else 3
-    best = v if v > 0 else reach + 1
-    # The ray reaches the goal's row after k_row steps: from there a horizontal component
-    # jump may see the goal.
-    k_row = (gy - ny) * dy
-    if 0 < k_row < best and k_row <= reach:
-        c = n + k_row * step
-        ahead = (gx - (nx + k_row * dx)) * dx
-        if ahead == 0 or (ahead > 0 and _reach(tables[c, horizontal]) >= ahead):
-            best = k_row
+    ny, nx = divmod(n, stride)
+    gy, gx = divmod(goal, stride)
+    k_row = (gy - ny) * dy  # diagonal steps from n to the goal's row (> 0 when ahead)
     k_col = (gx - nx) * dx
-    if 0 < k_col < best and k_col <= reach:
-        c = n + k_col * step
-        ahead = (gy - (ny + k_col * dy)) * dy
-        if ahead == 0 or (ahead > 0 and _reach(tables[c, vertical]) >= ahead):
-            best = k_col
-    if best > reach:
-        return -1
-    return n + best * step
+    k_first = min(k_row, k_col)
+    k_second = max(k_row, k_col)
+    c = n
+    k0 = 0
+    while True:
+        v = tables[c, d]
+        stop = k0 + (v if v > 0 else -v)
+        last_plain = stop - 1 if v > 0 else stop  # cells before the table's jump point
+        for i in range(2):
+            kk = k_first if i == 0 else k_second
+            if kk <= k0 or kk > last_plain or (i == 1 and kk == k_first):
+                continue
+            ck = n + kk * step
+            if kk == k_row:
+                ahead = (gx - (nx + kk * dx)) * dx
+                along = horizontal
+            else:
+                ahead = (gy - (ny + kk * dy)) * dy
+                along = vertical
+            cost = g_n + _octile(n, goal, stride)
+            if ahead == 0:  # ck is the goal
+                return _relax(state, heap, size, gen, goal, n, d, cost, goal, stride)
+            if ahead > 0 and _reach(tables[ck, along]) >= ahead:
+                size = _relax(state, heap, size, gen, goal, n, along, cost, goal, stride)
+        if v <= 0:
+            return size
+        c = n + stop * step
+        k0 = stop
+        if c == goal:
+            return _relax(
+                state, heap, size, gen, c, n, d, g_n + _octile(n, c, stride), goal, stride
+            )
+        cx = nx + stop * dx
+        cy = ny + stop * dy
+        j = _jump_straight_table(tables, c, cx, cy, a, gx, gy, goal, offset[a])
+        if j >= 0:
+            size = _relax(
+                state, heap, size, gen, j, n, a, g_n + _octile(n, j, stride), goal, stride
+            )
+        j = _jump_straight_table(tables, c, cx, cy, b, gx, gy, goal, offset[b])
+        if j >= 0:
+            size = _relax(
+                state, heap, size, gen, j, n, b, g_n + _octile(n, j, stride), goal, stride
+            )
 
 
 @njit(cache=True)
@@ -282,30 +349,24 @@ def jps_kernel(
         for d in range(8):
             if (mask >> d) & 1 == 0:
                 continue
-            if use_tables:
-                if d < 4:
-                    j = _jump_straight_table(tables, n, nx, ny, d, gx, gy, goal, offset[d])
+            if d >= 4:
+                if use_tables:
+                    size = _table_diagonal(
+                        tables, state, heap, size, gen, n, g_n, d, offset, goal, stride
+                    )
                 else:
-                    j = _jump_diagonal_table(tables, n, nx, ny, d, gx, gy, goal, offset[d])
-            elif d < 4:
-                j = _jump_straight(free, n, offset[d], offset[(d + 1) & 3], goal)
-            else:
-                j = _jump_diagonal(free, n, offset[d - 4], offset[(d - 3) & 3], goal)
-            if j < 0:
+                    j = _jump_diagonal(free, n, offset[d - 4], offset[(d - 3) & 3], goal)
+                    if j >= 0:
+                        cost = g_n + _octile(n, j, stride)
+                        size = _relax(state, heap, size, gen, j, n, d, cost, goal, stride)
                 continue
-            cost = g_n + _octile(n, j, stride)
-            s = state[j]
-            if s.stamp != gen:
-                s.stamp = gen
-                s.g = cost
-                s.parent = n
-                s.arrived = d
-                size = heap_push(heap, state, size, j, cost + _octile(j, goal, stride), cost)
-            elif s.pos >= 0 and cost < s.g:
-                s.g = cost
-                s.parent = n
-                s.arrived = d
-                heap_decrease(heap, state, j, cost + _octile(j, goal, stride), cost)
+            if use_tables:
+                j = _jump_straight_table(tables, n, nx, ny, d, gx, gy, goal, offset[d])
+            else:
+                j = _jump_straight(free, n, offset[d], offset[(d + 1) & 3], goal)
+            if j >= 0:
+                cost = g_n + _octile(n, j, stride)
+                size = _relax(state, heap, size, gen, j, n, d, cost, goal, stride)
     if not found:
         return expansions, -1.0, np.empty((0, 2), np.int64), np.empty((0, 2), np.int64)
     length, jump_points, cells = trace_path(state, stride, start, goal)
@@ -314,46 +375,73 @@ def jps_kernel(
 
 @njit(cache=True)
 def trace_path(state: np.ndarray, stride: int, start: int, goal: int):
-    """Follow parents from goal to start: ``(length, jump_points, cells)`` in map (x, y)."""
+    """Follow parents from goal to start: ``(length, jump_points, cells)`` in map (x, y).
+
+    A parent link is a straight ray, a diagonal ray, or (intermediate pruning) a diagonal
+    ray followed by a straight one; the corner of the latter is reported as a jump point.
+    """
     m = 1
     n = goal
     while n != start:
         n = state[n].parent
         m += 1
-    jump_points = np.empty((m, 2), np.int64)
+    chain = np.empty((m, 2), np.int64)
     n = goal
     for i in range(m - 1, -1, -1):
         y, x = divmod(n, stride)
-        jump_points[i, 0] = x - 1
-        jump_points[i, 1] = y - 1
+        chain[i, 0] = x - 1
+        chain[i, 1] = y - 1
         if i > 0:
             n = state[n].parent
-    # Every segment between jump points is a straight or a diagonal ray.
     count = 1
+    corners = 0
     straight = 0
     diagonal = 0
     for i in range(m - 1):
-        dx = abs(jump_points[i + 1, 0] - jump_points[i, 0])
-        dy = abs(jump_points[i + 1, 1] - jump_points[i, 1])
-        steps = max(dx, dy)
-        count += steps
-        if dx != 0 and dy != 0:
-            diagonal += steps
-        else:
-            straight += steps
+        dx = abs(chain[i + 1, 0] - chain[i, 0])
+        dy = abs(chain[i + 1, 1] - chain[i, 1])
+        diag = min(dx, dy)
+        count += max(dx, dy)
+        diagonal += diag
+        straight += max(dx, dy) - diag
+        if diag > 0 and dx != dy:
+            corners += 1
+    jump_points = np.empty((m + corners, 2), np.int64)
     cells = np.empty((count, 2), np.int64)
-    cells[0, 0] = jump_points[0, 0]
-    cells[0, 1] = jump_points[0, 1]
+    cells[0, 0] = chain[0, 0]
+    cells[0, 1] = chain[0, 1]
+    jump_points[0, 0] = chain[0, 0]
+    jump_points[0, 1] = chain[0, 1]
     c = 1
+    p = 1
     for i in range(m - 1):
-        sx = np.sign(jump_points[i + 1, 0] - jump_points[i, 0])
-        sy = np.sign(jump_points[i + 1, 1] - jump_points[i, 1])
-        steps = max(
-            abs(jump_points[i + 1, 0] - jump_points[i, 0]),
-            abs(jump_points[i + 1, 1] - jump_points[i, 1]),
-        )
-        for k in range(1, steps + 1):
-            cells[c, 0] = jump_points[i, 0] + sx * k
-            cells[c, 1] = jump_points[i, 1] + sy * k
+        x = chain[i, 0]
+        y = chain[i, 1]
+        sx = np.sign(chain[i + 1, 0] - x)
+        sy = np.sign(chain[i + 1, 1] - y)
+        dx = abs(chain[i + 1, 0] - x)
+        dy = abs(chain[i + 1, 1] - y)
+        diag = min(dx, dy)
+        for _ in range(diag):
+            x += sx
+            y += sy
+            cells[c, 0] = x
+            cells[c, 1] = y
             c += 1
+        if diag > 0 and dx != dy:
+            jump_points[p, 0] = x
+            jump_points[p, 1] = y
+            p += 1
+        # The straight remainder runs along the axis with the larger difference.
+        ux = sx if dx > dy else 0
+        uy = sy if dy > dx else 0
+        for _ in range(max(dx, dy) - diag):
+            x += ux
+            y += uy
+            cells[c, 0] = x
+            cells[c, 1] = y
+            c += 1
+        jump_points[p, 0] = x
+        jump_points[p, 1] = y
+        p += 1
     return straight + SQRT2 * diagonal, jump_points, cells
