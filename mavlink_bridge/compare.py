@@ -179,9 +179,9 @@ def compare_items(
     Examples
     --------
     >>> from missions.items import MissionItem
-    >>> a = MissionItem(seq=0, frame=6, command=16, x=473977420, y=85455940, z=10.0)
-    >>> b = MissionItem(seq=0, frame=3, command=16, x=473977420, y=85455940, z=10.0)
-    >>> result = compare_items([a], [b], firmware="ardupilot")
+    >>> a = MissionItem(seq=1, frame=6, command=16, x=473977420, y=85455940, z=10.0)
+    >>> b = MissionItem(seq=1, frame=3, command=16, x=473977420, y=85455940, z=10.0)
+    >>> result = compare_items([a], [b], firmware="px4")
     >>> result.ok, [d.field for d in result.tolerated]
     (True, ['frame'])
     """

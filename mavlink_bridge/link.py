@@ -342,9 +342,11 @@ class MavlinkLink:
                 url=self.url,
                 timeout_s=timeout_s,
             )
+        hint = "is the vehicle or SITL running, and sending to this address?"
+        if self.signing is not None:
+            hint += " With signing on, a wrong key looks like silence to a UDP vehicle"
         raise LinkError(
-            f"no heartbeat from an autopilot on {self.url} within {timeout_s:g} s "
-            "(is the vehicle or SITL running, and sending to this address?)",
+            f"no heartbeat from an autopilot on {self.url} within {timeout_s:g} s ({hint})",
             url=self.url,
             timeout_s=timeout_s,
         )

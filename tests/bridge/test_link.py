@@ -188,8 +188,9 @@ def test_signed_link_talks_to_a_signed_vehicle():
 def test_wrong_key_looks_like_silence_to_a_udp_vehicle():
     # The vehicle drops our packets, so it never learns our address: no heartbeat at all.
     with LoopbackAutopilot(profile="px4", signing_key=KEY) as vehicle:
-        with pytest.raises(LinkError):
+        with pytest.raises(LinkError) as info:
             connect(vehicle.address, signing=SigningConfig(key=OTHER_KEY), heartbeat_timeout_s=0.5)
+        assert "wrong key looks like silence" in str(info.value)
         assert wait_for(lambda: vehicle.counters().rejected_bad_signature > 0)
 
 
