@@ -236,3 +236,16 @@ def test_unsigned_heartbeats_allowed_when_configured():
     finally:
         peer.close()
         link.close()
+
+
+def test_a_signing_vehicle_is_noticed_by_an_unsigned_link():
+    port = free_udp_port()
+    link = MavlinkLink.open(f"udpin:127.0.0.1:{port}")
+    peer = Peer(port, system=1, key=KEY)
+    try:
+        peer.heartbeat()
+        info = link.wait_heartbeat(2.0)
+        assert info.signed  # so a caller can tell the operator a key is probably needed
+    finally:
+        peer.close()
+        link.close()
