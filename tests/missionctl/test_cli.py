@@ -119,7 +119,7 @@ def test_plan_scenario_writes_every_file_and_summary(capsys, room, tmp_path):
     assert "waypoints" in out and "min clearance" in out
     mission = read_mission(out_dir / "room.plan")
     assert mission.items[0].command == 22 and mission.items[-1].command == 21
-    assert read_mission(out_dir / "room.waypoints").real_items == mission.items
+    assert read_mission(out_dir / "room.waypoints").for_firmware("px4").items == mission.items
 
 
 def test_plan_json_is_one_object_with_the_documented_keys(capsys, room, tmp_path):
