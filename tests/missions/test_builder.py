@@ -18,9 +18,8 @@ from missions import (
 )
 from missions.model import deg_to_e7
 from planner import DroneSpec
-from planner.clearance import point_clearance_m
 
-from ._helpers import ORIGIN, block_world, grid_path, inflated_grid
+from ._helpers import ORIGIN, block_world, brute_force_safe_radius, grid_path, inflated_grid
 
 NAN = float("nan")
 
@@ -148,32 +147,6 @@ def test_fence_vertex_items_are_pinned():
         )
 
 
-def _brute_force_safe_radius(inflated, prev_xy, corner_xy, next_xy, radius_m):
-    """Largest R (1 cm steps) for which every switch point inside the disc, flown straight
-    to the next waypoint (or reached straight from the previous one), keeps clearance >= r."""
-    rng = np.random.default_rng(7)
-    res = inflated.grid.resolution_m
-    angles = rng.uniform(0, 2 * np.pi, 300)
-    radial = np.sqrt(rng.uniform(0, 1, 300))
-    unit = np.column_stack([np.cos(angles), np.sin(angles)])
-    unit = np.vstack([unit * radial[:, None], unit])
-    t = np.linspace(0, 1, 120)[:, None, None]
-
-    def safe(r_cm):
-        switch = np.asarray(corner_xy) + unit * (r_cm / 100.0 / res)
-        outgoing = switch[None] + (np.asarray(next_xy) - switch[None]) * t
-        incoming = np.asarray(prev_xy) + (switch[None] - np.asarray(prev_xy)) * t
-        points = np.concatenate([switch, outgoing.reshape(-1, 2), incoming.reshape(-1, 2)])
-        return point_clearance_m(inflated, points).min() >= radius_m
-
-    # Safety is monotone in R (a bigger disc contains the smaller one's cuts): bisect.
-    low, high = 0, 1000
-    while high - low > 1:
-        middle = (low + high) // 2
-        low, high = (middle, high) if safe(middle) else (low, middle)
-    return low / 100.0
-
-
 @pytest.mark.parametrize("resolution_m, radius_m", [(1.0, 0.5), (0.5, 0.3), (2.0, 0.4)])
 def test_acceptance_radius_never_exceeds_what_keeps_a_corner_cutting_vehicle_clear(
     resolution_m, radius_m
@@ -183,7 +156,7 @@ def test_acceptance_radius_never_exceeds_what_keeps_a_corner_cutting_vehicle_cle
         path, inflated, georef, drone, FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3)
     )
     corner = mission.items[2]
-    safe = _brute_force_safe_radius(inflated, (2, 12), (12, 12), (12, 2), radius_m)
+    safe = brute_force_safe_radius(inflated, (2, 12), (12, 12), (12, 2), radius_m)
     assert corner.param2 <= safe + 1e-6
     # ... and it is not needlessly small: within the sampling margin of the true limit.
     assert corner.param2 >= safe - 0.2 * resolution_m - 0.02
