@@ -23,7 +23,7 @@ from missions import (
     write_mission,
 )
 
-from ._helpers import block_world
+from ._helpers import MOVINGAI_GOAL, MOVINGAI_START, block_world, movingai_world
 
 
 def _mission(firmware: str) -> Mission:
@@ -222,3 +222,29 @@ def test_mavsdk_imports_our_waypoints_as_the_same_rows(tmp_path, mavsdk_importer
     _assert_same_items(imported, rows)
     # MAVSDK marks its own first item current, whatever the file says.
     assert data.mission_items[0].current == 1
+
+
+def test_mavsdk_imports_a_movingai_route_with_obstacle_fences(
+    tmp_path, mavsdk_importer, movingai_dir
+):
+    import planner
+
+    firmware, importer = mavsdk_importer
+    inflated, georef, drone = movingai_world(movingai_dir)
+    path = planner.plan_path(inflated, MOVINGAI_START, MOVINGAI_GOAL)
+    mission = build_mission(
+        path,
+        inflated,
+        georef,
+        drone,
+        FlightSettings(cruise_alt_m=20, cruise_speed_m_s=5, firmware=firmware, fence="obstacles"),
+    )
+    target = tmp_path / "den312d.plan"
+    write_mission(mission, target)
+    data = importer.import_qgroundcontrol_mission(str(target))
+    _assert_same_items(
+        data.mission_items, mission.items, skip_frame_of_first=firmware == "ardupilot"
+    )
+    assert [(i.command, i.x, i.y, i.param1) for i in data.geofence_items] == [
+        (i.command, i.x, i.y, i.param1) for i in mission.fence
+    ]
