@@ -14,6 +14,7 @@ from mavlink_bridge.errors import (
     BridgeError,
     BridgeValueError,
     CommandRejected,
+    FlightCheckError,
     InvalidMissionItem,
     InvalidParamError,
     InvalidSequenceError,
@@ -34,8 +35,16 @@ from mavlink_bridge.errors import (
     WrongSystemError,
     mission_error_for,
 )
+from mavlink_bridge.flight import (
+    FlightParams,
+    FlightSimulator,
+    Trajectory,
+    TrajectoryClearance,
+    trajectory_clearance,
+)
 from mavlink_bridge.link import MavlinkLink, VehicleInfo, connect, parse_url
 from mavlink_bridge.loopback import LinkCounters, LoopbackAutopilot, VehicleTimings
+from mavlink_bridge.pipeline import DemoReport, PlanResult, plan_scenario, run_demo
 from mavlink_bridge.relay import FaultSpec, FaultyRelay, RelayCounters
 from mavlink_bridge.signing import SigningConfig, key_from_passphrase, load_key
 from mavlink_bridge.transfer import (
@@ -56,10 +65,14 @@ __all__ = [
     "BridgeValueError",
     "CommandRejected",
     "Comparison",
+    "DemoReport",
     "Difference",
     "DownloadResult",
     "FaultSpec",
     "FaultyRelay",
+    "FlightCheckError",
+    "FlightParams",
+    "FlightSimulator",
     "HeartbeatState",
     "InvalidMissionItem",
     "InvalidParamError",
@@ -76,12 +89,15 @@ __all__ = [
     "MissionRejected",
     "MissionResultError",
     "MissionStore",
+    "PlanResult",
     "RelayCounters",
     "SetCurrentResult",
     "SigningConfig",
     "SigningError",
     "StationaryVehicle",
     "Target",
+    "Trajectory",
+    "TrajectoryClearance",
     "TransferCancelled",
     "TransferConfig",
     "TransferResult",
@@ -106,8 +122,11 @@ __all__ = [
     "load_key",
     "mission_error_for",
     "parse_url",
+    "plan_scenario",
+    "run_demo",
     "set_current",
     "set_current_item",
+    "trajectory_clearance",
     "upload_items",
     "upload_mission",
     "verify_items",
