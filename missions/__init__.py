@@ -25,8 +25,18 @@ from missions.model import (
     from_item,
     to_item,
 )
+from missions.scenario import (
+    DEFAULT_SCENARIO,
+    Scenario,
+    bundled_scenarios,
+    load_scenario,
+    parse_scenario,
+    resolve_scenario,
+    scenario_schema,
+)
 
 __all__ = [
+    "DEFAULT_SCENARIO",
     "END_ACTIONS",
     "FENCE_MODES",
     "FIRMWARES",
@@ -50,16 +60,22 @@ __all__ = [
     "MissionValueError",
     "RawItem",
     "ReturnToLaunch",
+    "Scenario",
     "ScenarioError",
     "Takeoff",
     "Waypoint",
     "build_geofence",
     "build_mission",
+    "bundled_scenarios",
     "dumps_mission",
     "from_item",
+    "load_scenario",
     "loads_mission",
+    "parse_scenario",
     "plan_legs",
     "read_mission",
+    "resolve_scenario",
+    "scenario_schema",
     "to_item",
     "write_mission",
 ]
