@@ -248,50 +248,66 @@ def _table_diagonal(tables, state, heap, size, gen, n, g_n, d, offset, goal, str
             )
 
 
+@njit(cache=True, inline="always")
+def _fill_straight(free, tables, c, d, step, side) -> None:
+    n = c + step
+    if free[n] == 0:
+        tables[c, d] = 0
+    elif (free[n + side] != 0 and free[c + side] == 0) or (
+        free[n - side] != 0 and free[c - side] == 0
+    ):
+        tables[c, d] = 1  # forced side at n
+    else:
+        t = tables[n, d]
+        tables[c, d] = t + 1 if t > 0 else t - 1
+
+
+@njit(cache=True, inline="always")
+def _fill_diagonal(free, tables, c, d, step_a, step_b, a, b) -> None:
+    n = c + step_a + step_b
+    if free[c + step_a] == 0 or free[c + step_b] == 0 or free[n] == 0:
+        tables[c, d] = 0
+    elif tables[n, a] > 0 or tables[n, b] > 0:
+        tables[c, d] = 1  # a straight component jump from n finds a jump point
+    else:
+        t = tables[n, d]
+        tables[c, d] = t + 1 if t > 0 else t - 1
+
+
 @njit(cache=True)
 def build_jump_tables(free: np.ndarray, height: int, width: int, stride: int, tables) -> None:
-    """Fill ``tables[c, d]`` (see the module notes) for every free cell of the padded grid."""
-    offset = DY * stride + DX
-    for d in range(8):
-        dx = DX[d]
-        dy = DY[d]
-        step = offset[d]
-        # Visit cells so that c + step is done before c: against the direction.
-        y_first, y_last, y_inc = (height, 0, -1) if dy > 0 else (1, height + 1, 1)
-        x_first, x_last, x_inc = (width, 0, -1) if dx > 0 else (1, width + 1, 1)
-        if d < 4:
-            side = offset[(d + 1) & 3]
-            for y in range(y_first, y_last, y_inc):
-                for x in range(x_first, x_last, x_inc):
-                    c = y * stride + x
-                    if free[c] == 0:
-                        continue
-                    n = c + step
-                    if free[n] == 0:
-                        tables[c, d] = 0
-                    elif (free[n + side] != 0 and free[c + side] == 0) or (
-                        free[n - side] != 0 and free[c - side] == 0
-                    ):
-                        tables[c, d] = 1
-                    else:
-                        t = tables[n, d]
-                        tables[c, d] = t + 1 if t > 0 else t - 1
-        else:
-            a = d - 4
-            b = (d - 3) & 3
-            for y in range(y_first, y_last, y_inc):
-                for x in range(x_first, x_last, x_inc):
-                    c = y * stride + x
-                    if free[c] == 0:
-                        continue
-                    n = c + step
-                    if free[c + offset[a]] == 0 or free[c + offset[b]] == 0 or free[n] == 0:
-                        tables[c, d] = 0
-                    elif tables[n, a] > 0 or tables[n, b] > 0:
-                        tables[c, d] = 1
-                    else:
-                        t = tables[n, d]
-                        tables[c, d] = t + 1 if t > 0 else t - 1
+    """Fill ``tables[c, d]`` (see the module notes) for every free cell of the padded grid.
+
+    Each entry depends on the entry one step further along its direction, so cells are
+    visited against the direction. Four sweeps (one per pair of row and column orders)
+    cover the eight directions, each diagonal after the straight tables it reads: sweep 1
+    (rows up from the bottom, columns right to left) fills E, S and SE; sweep 2 W and SW;
+    sweep 3 N and NE; sweep 4 NW. A cell's 8 entries share a 32-byte line, so each sweep
+    streams through the table once.
+    """
+    e, s, w, n_ = 1, stride, -1, -stride
+    for sweep in range(4):
+        rows_up = sweep < 2  # from the bottom row to the top
+        cols_left = sweep % 2 == 0  # from the right column to the left
+        for yy in range(height):
+            y = height - yy if rows_up else yy + 1
+            for xx in range(width):
+                x = width - xx if cols_left else xx + 1
+                c = y * stride + x
+                if free[c] == 0:
+                    continue
+                if sweep == 0:
+                    _fill_straight(free, tables, c, 0, e, s)
+                    _fill_straight(free, tables, c, 1, s, e)
+                    _fill_diagonal(free, tables, c, 4, e, s, 0, 1)
+                elif sweep == 1:
+                    _fill_straight(free, tables, c, 2, w, s)
+                    _fill_diagonal(free, tables, c, 5, s, w, 1, 2)
+                elif sweep == 2:
+                    _fill_straight(free, tables, c, 3, n_, e)
+                    _fill_diagonal(free, tables, c, 7, n_, e, 3, 0)
+                else:
+                    _fill_diagonal(free, tables, c, 6, w, n_, 2, 3)
 
 
 @njit(cache=True)
