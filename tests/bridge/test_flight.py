@@ -312,3 +312,70 @@ def test_trajectory_is_recorded_while_armed_in_wgs84():
 def test_flight_params_reject_nonsense(bad):
     with pytest.raises(ValueError):
         FlightParams(**bad)
+
+
+# -- flown clearance against the real obstacles ------------------------------------------------
+
+
+def test_trajectory_clearance_is_measured_against_the_uninflated_obstacle_squares():
+    from mavlink_bridge.flight import trajectory_clearance
+    from missions.georef import GeoReference
+    from planner import OccupancyGrid
+
+    blocked = np.zeros((10, 20), dtype=bool)
+    blocked[5, 10] = True  # the square [9.5, 10.5] x [4.5, 5.5]
+    grid = OccupancyGrid(blocked=blocked, resolution_m=0.5)
+    georef = GeoReference(origin_lat_deg=47.0, origin_lon_deg=8.0, resolution_m=0.5,
+                          map_height_cells=10, rotation_deg=20.0)
+    # A straight pass along row 3: 1.5 cells above the square's top edge at 4.5 -> 0.75 m.
+    xs = np.linspace(0.0, 19.0, 40)
+    cells = np.column_stack([xs, np.full_like(xs, 3.0)])
+    lat, lon = georef.cell_to_geodetic(cells)
+    traj = Trajectory(time_s=np.arange(len(xs)) * 0.1, lat_deg=lat, lon_deg=lon,
+                      alt_m=np.full_like(xs, 5.0), east_m=xs, north_m=xs)
+    result = trajectory_clearance(traj, grid, georef)
+    assert result.min_clearance_m == pytest.approx(0.75, abs=1e-6)
+    assert abs(result.at_xy[0] - 10.0) < 0.5 and result.at_xy[1] == pytest.approx(3.0, abs=1e-6)
+    assert result.samples == 40 and not result.outside_map
+    # Cutting the corner of the square: the polyline between samples is measured, not only
+    # the samples (both samples are 1 cell away, the chord touches the square).
+    corner = np.array([[9.0, 4.0], [11.0, 6.0]])
+    lat, lon = georef.cell_to_geodetic(corner)
+    chord = Trajectory(time_s=[0.0, 1.0], lat_deg=lat, lon_deg=lon, alt_m=[5.0, 5.0],
+                       east_m=[0.0, 1.0], north_m=[0.0, 1.0])
+    assert trajectory_clearance(chord, grid, georef).min_clearance_m == pytest.approx(0.0)
+
+
+def test_simulated_flight_over_a_map_keeps_its_measured_clearance():
+    from mavlink_bridge.flight import trajectory_clearance
+    from missions.georef import GeoReference
+    from planner import OccupancyGrid
+
+    blocked = np.zeros((20, 30), dtype=bool)
+    blocked[8:12, 10:20] = True  # a block in the middle; fly around its north side
+    grid = OccupancyGrid(blocked=blocked, resolution_m=1.0)
+    georef = GeoReference(origin_lat_deg=HOME.lat_deg, origin_lon_deg=HOME.lon_deg,
+                          resolution_m=1.0, map_height_cells=20,
+                          home_alt_amsl_m=HOME.alt_amsl_m)
+    route = np.array([[5.0, 4.0], [25.0, 4.0], [25.0, 15.0]])  # 3.5 m from the block
+    lat, lon = georef.cell_to_geodetic(route)
+    home = HomePosition(lat_deg=float(lat[0]), lon_deg=float(lon[0]),
+                        alt_amsl_m=HOME.alt_amsl_m)
+    items = [MissionItem(seq=0, frame=Frame.GLOBAL_RELATIVE_ALT, command=Command.NAV_TAKEOFF,
+                         z=5.0)]
+    for seq, (la, lo) in enumerate(zip(lat[1:], lon[1:], strict=True), start=1):
+        items.append(MissionItem(seq=seq, frame=Frame.GLOBAL_RELATIVE_ALT_INT,
+                                 command=Command.NAV_WAYPOINT, param2=1.0,
+                                 x=round(float(la) * 1e7), y=round(float(lo) * 1e7), z=5.0))
+    items.append(MissionItem(seq=len(items), frame=Frame.GLOBAL_RELATIVE_ALT_INT,
+                             command=Command.NAV_LAND, x=items[-1].x, y=items[-1].y))
+    sim = FlightSimulator(home=home, params=FlightParams(time_scale=5.0))
+    store = store_with(items)
+    flight = Flight(sim, store)
+    sim.on_command(400, ARM, store)
+    sim.on_command(300, START, store)
+    flight.run()
+    result = trajectory_clearance(sim.trajectory(), grid, georef)
+    # Planned clearance 3.5 m on the first leg; the corner at (25, 4) is 5.x m away; the
+    # vehicle stays within its 1 m acceptance radius of the polyline.
+    assert 2.5 <= result.min_clearance_m <= 3.6
