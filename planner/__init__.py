@@ -22,6 +22,7 @@ from planner.grid import DroneSpec, OccupancyGrid
 from planner.inflation import MODES, InflatedGrid, inflate
 from planner.maps import load_map
 from planner.path import GridPath
+from planner.planning import plan_path
 from planner.plot import plot_plan
 from planner.reduction import Reduction, reduce_path, reduce_waypoints
 
@@ -40,6 +41,7 @@ __all__ = [
     "Reduction",
     "inflate",
     "load_map",
+    "plan_path",
     "plot_plan",
     "point_clearance_m",
     "polyline_clearance_m",

@@ -84,7 +84,7 @@ class EndpointError(PlannerError, ValueError):
     cell : tuple[int, int]
         The cell ``(x, y)`` as given.
     reason : str
-        ``"outside"``, ``"blocked"`` or ``"too_tight"``.
+        ``"outside"``, ``"blocked"``, ``"too_tight"`` or ``"invalid"`` (not two integers).
     clearance_m : float or None
         The cell centre's clearance, when inside the map.
     required_m : float or None

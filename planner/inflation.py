@@ -28,6 +28,7 @@ import numpy as np
 from scipy import ndimage
 
 from planner._graph import descending_order, merge_tree_open
+from planner.clearance import _adopt_field
 from planner.distance import EDGES, ClearanceField, clearance_field
 from planner.grid import DroneSpec, OccupancyGrid
 
@@ -145,6 +146,9 @@ def inflate(
     need_nearest = mode in ("obstacle", "local")
     field = clearance_field(grid.blocked, grid.resolution_m, edge, nearest=need_nearest)
     clearance = field.clearance_m
+    # The continuous-clearance audit (planner.clearance) needs the very same field.
+    res = grid.resolution_m
+    _adopt_field(grid, edge == "wall", clearance if res == 1.0 else clearance / res)
     r = float(drone.radius_m)
     d = drone.inflation_m
     body_fits = free & (clearance >= r)

@@ -1,7 +1,4 @@
-"""The result of a planning query.
-
-TODO(planner-core): `plan_path` lives in planner/planning.py and fills this.
-"""
+"""The result of a planning query (`planner.planning.plan_path` fills it)."""
 
 from __future__ import annotations
 
@@ -43,6 +40,14 @@ class GridPath:
     start_in_band, goal_in_band : bool
         The endpoint lay inside the safety band (clearance >= r but < required); the
         route leaves / enters the band by the shortest way that keeps clearance >= r.
+    start, goal : tuple[int, int] or None
+        The cells actually planned from / to (after snapping).
+    start_snapped_from, goal_snapped_from : tuple[int, int] or None
+        The cell asked for, when ``snap_within_m`` moved the endpoint; else None.
+    legs_below_radius : int
+        Flown legs whose continuous clearance dips below the drone radius (a kept grid
+        step that cuts close to an obstacle corner and could not be repaired). 0 is the
+        normal case; anything else the operator must see.
     """
 
     cells: np.ndarray
@@ -58,3 +63,8 @@ class GridPath:
     mode: str
     start_in_band: bool = False
     goal_in_band: bool = False
+    start: tuple[int, int] | None = None
+    goal: tuple[int, int] | None = None
+    start_snapped_from: tuple[int, int] | None = None
+    goal_snapped_from: tuple[int, int] | None = None
+    legs_below_radius: int = 0

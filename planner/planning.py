@@ -1,0 +1,444 @@
+"""`plan_path`: validate the endpoints, leave / enter the safety band, search, reduce, audit.
+
+The query pipeline:
+
+1. Endpoints are checked: on the map, free, and - except for mode ``none`` - with the drone's
+   body fitting (clearance >= r). ``snap_within_m`` optionally moves an unusable endpoint to
+   the nearest usable cell within that distance.
+2. An endpoint inside the safety band (clearance >= r but below the mode's requirement) is
+   allowed: a Dijkstra over {clearance >= r} leads it by the shortest way to the nearest
+   traversable cell; a component of {clearance >= r} without any traversable cell (a pocket
+   narrower than the margin) is planned inside itself the same way.
+3. Jump Point Search on the traversable cells (one cached engine per InflatedGrid).
+4. The grid path is reduced to the flown polyline (`planner.reduction`) whose continuous
+   clearance is audited (`planner.clearance`).
+5. No route: `NoPathError` says why - ``disconnected``, ``drone_too_wide`` (with the
+   narrowest passage of the widest point-robot route) or ``safety_margin``.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import weakref
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from planner._graph import bottleneck_between, descending_order, dijkstra_path
+from planner.clearance import polyline_clearance_m
+from planner.errors import EndpointError, NoPathError
+from planner.grid import DroneSpec, OccupancyGrid
+from planner.inflation import InflatedGrid, inflate
+from planner.jps import JumpPointSearch
+from planner.path import GridPath
+from planner.reduction import reduce_path
+
+__all__ = ["plan_path"]
+
+_FOUR = ndimage.generate_binary_structure(2, 1)
+_SQRT2 = math.sqrt(2.0)
+
+# One search engine (and, for bare grids, one mode-"none" inflation) per live object: the
+# engines own big reusable state arrays, so repeated queries must not rebuild them.
+_lock = threading.Lock()
+_engines: dict[int, tuple[weakref.ref, JumpPointSearch, threading.Lock]] = {}
+_bare: dict[int, tuple[weakref.ref, InflatedGrid]] = {}
+
+
+def _forget(table: dict, key: int) -> None:
+    with _lock:
+        table.pop(key, None)
+
+
+def _engine(inflated: InflatedGrid) -> tuple[JumpPointSearch, threading.Lock]:
+    key = id(inflated)
+    with _lock:
+        hit = _engines.get(key)
+        if hit is not None and hit[0]() is inflated:
+            return hit[1], hit[2]
+    engine = JumpPointSearch(inflated.traversable)
+    lock = threading.Lock()
+    with _lock:
+        _engines[key] = (weakref.ref(inflated), engine, lock)
+    weakref.finalize(inflated, _forget, _engines, key)
+    return engine, lock
+
+
+def _as_inflated(inflated_or_grid: Any) -> InflatedGrid:
+    if isinstance(inflated_or_grid, InflatedGrid):
+        return inflated_or_grid
+    if isinstance(inflated_or_grid, OccupancyGrid):
+        grid = inflated_or_grid
+        key = id(grid)
+        with _lock:
+            hit = _bare.get(key)
+            if hit is not None and hit[0]() is grid:
+                return hit[1]
+        inflated = inflate(grid, DroneSpec(radius_m=0.0), mode="none")
+        with _lock:
+            _bare[key] = (weakref.ref(grid), inflated)
+        weakref.finalize(grid, _forget, _bare, key)
+        return inflated
+    raise TypeError(
+        f"plan_path needs an InflatedGrid or OccupancyGrid, got {type(inflated_or_grid).__name__}"
+    )
+
+
+def plan_path(
+    inflated_or_grid: InflatedGrid | OccupancyGrid,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    *,
+    snap_within_m: float | None = None,
+) -> GridPath:
+    """Plan a safe route from `start` to `goal`.
+
+    Parameters
+    ----------
+    inflated_or_grid : InflatedGrid or OccupancyGrid
+        The inflated grid to plan on; a bare OccupancyGrid plans a point robot (mode
+        ``none``, no inflation).
+    start, goal : tuple[int, int]
+        Cells ``(x, y)``.
+    snap_within_m : float, optional
+        If an endpoint is unusable (outside, blocked or too tight for the drone), move it to
+        the nearest usable cell whose centre lies within this many metres of the asked-for
+        cell's centre (ties: the clearer cell). The result records the move
+        (`GridPath.start_snapped_from` / `goal_snapped_from`). Off by default: an operator
+        should know their waypoint moved.
+
+    Returns
+    -------
+    GridPath
+
+    Raises
+    ------
+    EndpointError
+        An endpoint off the map, blocked, or with clearance below the drone radius; says
+        which, its clearance and the clearance needed.
+    NoPathError
+        No route; ``cause`` is ``"disconnected"``, ``"drone_too_wide"`` or
+        ``"safety_margin"`` (see `planner.errors.NoPathError`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from planner.grid import OccupancyGrid
+    >>> g = OccupancyGrid(blocked=np.zeros((3, 5), dtype=bool))
+    >>> p = plan_path(g, (0, 1), (4, 1))
+    >>> p.waypoints.tolist(), p.length_cells
+    ([[0.0, 1.0], [4.0, 1.0]], 4.0)
+    """
+    inflated = _as_inflated(inflated_or_grid)
+    if snap_within_m is not None and not (
+        isinstance(snap_within_m, (int, float)) and math.isfinite(snap_within_m)
+        and snap_within_m >= 0
+    ):
+        raise ValueError(f"snap_within_m must be a finite number >= 0, got {snap_within_m!r}")
+    start, start_from = _endpoint(inflated, "start", start, snap_within_m)
+    goal, goal_from = _endpoint(inflated, "goal", goal, snap_within_m)
+    parts, expansions, start_in_band, goal_in_band = _route(inflated, start, goal)
+    return _finish(
+        inflated, parts, expansions, start_in_band, goal_in_band,
+        start, goal, start_from, goal_from,
+    )
+
+
+# -- endpoints --------------------------------------------------------------------------------
+
+
+def _usable(inflated: InflatedGrid) -> np.ndarray:
+    """Cells an endpoint may be on: free, and the body fits unless mode is none."""
+    return ~inflated.grid.blocked if inflated.mode == "none" else inflated.body_fits
+
+
+def _as_cell(which: str, cell: Any) -> tuple[int, int]:
+    try:
+        x, y = cell
+    except (TypeError, ValueError):
+        raise EndpointError(
+            which=which, cell=cell, reason="invalid", detail="expected (x, y)"
+        ) from None
+    ok = all(
+        isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in (x, y)
+    )
+    if not ok:
+        raise EndpointError(
+            which=which, cell=cell, reason="invalid", detail="x and y must be integers"
+        )
+    return int(x), int(y)
+
+
+def _endpoint_error(inflated: InflatedGrid, which: str, cell: tuple[int, int]):
+    """The error for an unusable cell, or None if it is usable."""
+    grid = inflated.grid
+    if not grid.contains(cell):
+        return EndpointError(
+            which=which, cell=cell, reason="outside",
+            detail=f"the map is {grid.width} x {grid.height} cells",
+        )
+    x, y = cell
+    if grid.blocked[y, x]:
+        return EndpointError(which=which, cell=cell, reason="blocked", clearance_m=0.0,
+                             required_m=float(inflated.drone.radius_m))
+    if not _usable(inflated)[y, x]:
+        return EndpointError(
+            which=which, cell=cell, reason="too_tight",
+            clearance_m=float(inflated.clearance_m[y, x]),
+            required_m=float(inflated.drone.radius_m),
+            detail="the drone's body does not fit there",
+        )
+    return None
+
+
+def _endpoint(inflated, which, cell, snap_within_m):
+    cell = _as_cell(which, cell)
+    error = _endpoint_error(inflated, which, cell)
+    if error is None:
+        return cell, None
+    if snap_within_m is None:
+        raise error
+    snapped = _snap(inflated, cell, snap_within_m)
+    if snapped is None:
+        raise EndpointError(
+            which=which, cell=cell, reason=error.reason, clearance_m=error.clearance_m,
+            required_m=error.required_m,
+            detail=f"no usable cell within {snap_within_m:g} m to snap to",
+        ) from error
+    return snapped, cell
+
+
+def _snap(inflated, cell, within_m):
+    """Nearest usable cell whose centre is within `within_m` of `cell`'s (ties: clearer)."""
+    res = inflated.resolution_m
+    reach = math.floor(within_m / res)
+    x, y = cell
+    h, w = inflated.grid.shape
+    x0, x1 = max(x - reach, 0), min(x + reach, w - 1)
+    y0, y1 = max(y - reach, 0), min(y + reach, h - 1)
+    if x0 > x1 or y0 > y1:
+        return None
+    usable = _usable(inflated)[y0 : y1 + 1, x0 : x1 + 1]
+    yy, xx = np.mgrid[y0 : y1 + 1, x0 : x1 + 1]
+    dist = np.hypot(xx - x, yy - y) * res
+    ok = usable & (dist <= within_m + 1e-9)
+    if not ok.any():
+        return None
+    clearance = np.where(ok, inflated.clearance_m[y0 : y1 + 1, x0 : x1 + 1], -np.inf)
+    # Lexicographic: nearest first, then clearest.
+    order = np.lexsort((-clearance.ravel(), np.where(ok, dist, np.inf).ravel()))
+    best = order[0]
+    return int(xx.ravel()[best]), int(yy.ravel()[best])
+
+
+# -- search -----------------------------------------------------------------------------------
+
+
+def _band_path(inflated, passable, src, target_label=-1, labels=None, goal=None):
+    """Shortest octile path over `passable` from `src` to a traversable cell (or `goal`)."""
+    h, w = passable.shape
+    flat_labels = labels.ravel() if labels is not None else np.zeros(1, dtype=np.int32)
+    path, _length = dijkstra_path(
+        passable.ravel(), w, h, src[1] * w + src[0],
+        -1 if goal is None else goal[1] * w + goal[0],
+        inflated.traversable.ravel(), target_label, flat_labels,
+    )
+    if path.size == 0:
+        return None
+    return np.stack([path % w, path // w], axis=1).astype(np.int64)
+
+
+def _route(inflated, start, goal):
+    """The route as consecutive parts (band lead-in, search, band lead-out), each
+    ``(cells, jump_points)``; consecutive parts share their joining cell."""
+    trav = inflated.traversable
+    start_in_band = not trav[start[1], start[0]]
+    goal_in_band = not trav[goal[1], goal[0]]
+    if start == goal:
+        cell = np.array([start], dtype=np.int64)
+        return [(cell, cell.copy())], 0, start_in_band, goal_in_band
+    passable = _usable(inflated)
+    lead_in = lead_out = None
+    entry, exit_ = start, goal
+    if start_in_band:
+        lead_in = _band_path(inflated, passable, start)
+        if lead_in is None:
+            return _pocket(inflated, passable, start, goal, start_in_band, goal_in_band)
+        entry = (int(lead_in[-1, 0]), int(lead_in[-1, 1]))
+    if goal_in_band:
+        lead_out = _band_path(inflated, passable, goal)
+        if lead_out is None:
+            return _pocket(inflated, passable, start, goal, start_in_band, goal_in_band)
+        lead_out = lead_out[::-1]
+        exit_ = (int(lead_out[0, 0]), int(lead_out[0, 1]))
+    result = _search(inflated, entry, exit_)
+    if result is None and (start_in_band or goal_in_band):
+        # The nearest traversable cell may belong to another piece than the other end's
+        # (possible in mode uniform): aim each band exit at the other end's piece.
+        labels, _ = ndimage.label(trav, structure=_FOUR)
+        if start_in_band:
+            redo = _band_path(inflated, passable, start, int(labels[exit_[1], exit_[0]]), labels)
+            if redo is not None:
+                lead_in = redo
+                entry = (int(redo[-1, 0]), int(redo[-1, 1]))
+                result = _search(inflated, entry, exit_)
+        if result is None and goal_in_band:
+            redo = _band_path(inflated, passable, goal, int(labels[entry[1], entry[0]]), labels)
+            if redo is not None:
+                lead_out = redo[::-1]
+                exit_ = (int(lead_out[0, 0]), int(lead_out[0, 1]))
+                result = _search(inflated, entry, exit_)
+    if result is None:
+        raise _diagnose(inflated, start, goal)
+    parts = [(np.asarray(result.cells, dtype=np.int64), np.asarray(result.jump_points))]
+    if lead_in is not None:
+        parts.insert(0, (lead_in, _turns(lead_in)))
+    if lead_out is not None:
+        parts.append((lead_out, _turns(lead_out)))
+    return parts, int(result.expansions), start_in_band, goal_in_band
+
+
+def _pocket(inflated, passable, start, goal, start_in_band, goal_in_band):
+    """No traversable cell is reachable from an endpoint: plan inside {clearance >= r}."""
+    path = _band_path(inflated, passable, start, goal=goal)
+    if path is None:
+        raise _diagnose(inflated, start, goal)
+    return [(path, _turns(path))], 0, start_in_band, goal_in_band
+
+
+def _search(inflated, entry, exit_):
+    engine, lock = _engine(inflated)
+    with lock:
+        return engine.search(entry, exit_)
+
+
+def _turns(cells: np.ndarray) -> np.ndarray:
+    """The cells of a path where its direction changes, ends included."""
+    if len(cells) <= 2:
+        return cells.copy()
+    step = np.diff(cells, axis=0)
+    change = np.any(step[1:] != step[:-1], axis=1)
+    keep = np.r_[True, change, True]
+    return cells[keep]
+
+
+# -- diagnosis --------------------------------------------------------------------------------
+
+
+def _widest_bottleneck_m(inflated, start, goal, mask) -> float:
+    """Bottleneck clearance of the widest 4-connected route over `mask` (a maximin path)."""
+    h, w = mask.shape
+    res = inflated.resolution_m
+    clearance = inflated.clearance_m
+    # Exact integer keys (2 * clearance in cells)^2 rebuilt from the field; inf sorts first.
+    finite = np.where(np.isfinite(clearance), clearance, 0.0)
+    key = np.rint((2.0 * finite / res) ** 2).astype(np.int64)
+    key[~np.isfinite(clearance)] = int(key.max()) + 1
+    flat_mask = mask.ravel()
+    order, ok = descending_order(key.ravel(), flat_mask)
+    if not ok:
+        idx = np.flatnonzero(flat_mask)
+        order = idx[np.argsort(-key.ravel()[idx], kind="stable")]
+    t = bottleneck_between(w, h, order, start[1] * w + start[0], goal[1] * w + goal[0])
+    if t < 0:
+        return 0.0
+    return float(clearance.ravel()[order[t]])
+
+
+def _diagnose(inflated: InflatedGrid, start, goal) -> NoPathError:
+    free = ~inflated.grid.blocked
+    labels, _ = ndimage.label(free, structure=_FOUR)
+    s = (start[1], start[0])
+    g = (goal[1], goal[0])
+    drone = inflated.drone
+    if labels[s] != labels[g]:
+        return NoPathError(
+            f"no route from {start} to {goal}: they are not connected even for a point robot "
+            "(no inflation)",
+            start=start, goal=goal, cause="disconnected",
+        )
+    bottleneck = _widest_bottleneck_m(inflated, start, goal, free)
+    width = 2.0 * bottleneck
+    fits, _ = ndimage.label(inflated.body_fits, structure=_FOUR)
+    if fits[s] != fits[g]:
+        return NoPathError(
+            f"no route from {start} to {goal} for a drone {drone.diameter_m:.3f} m wide: the "
+            f"narrowest passage on the widest route is {width:.3f} m",
+            start=start, goal=goal, cause="drone_too_wide",
+            narrowest_passage_m=width, drone_diameter_m=drone.diameter_m,
+        )
+    d = drone.inflation_m
+    return NoPathError(
+        f"no route from {start} to {goal} in mode {inflated.mode!r}: the drone "
+        f"({drone.diameter_m:.3f} m) fits, but the narrowest passage on the widest route is "
+        f"{width:.3f} m and this mode needs {2.0 * d:.3f} m (2 x D = 2 x (radius + margin)); "
+        "modes 'obstacle' and 'local' keep every passage the drone fits",
+        start=start, goal=goal, cause="safety_margin",
+        narrowest_passage_m=width, drone_diameter_m=drone.diameter_m,
+    )
+
+
+# -- result -----------------------------------------------------------------------------------
+
+
+def _octile_length(cells: np.ndarray) -> float:
+    if len(cells) < 2:
+        return 0.0
+    step = np.abs(np.diff(cells, axis=0))
+    diagonal = int(np.count_nonzero((step[:, 0] == 1) & (step[:, 1] == 1)))
+    return float((len(step) - diagonal) + diagonal * _SQRT2)
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.ascontiguousarray(array)
+    array.setflags(write=False)
+    return array
+
+
+def _finish(inflated, parts, expansions, start_in_band, goal_in_band,
+            start, goal, start_from, goal_from) -> GridPath:
+    res = inflated.resolution_m
+    # Each part is reduced on its own: a band lead-in may only keep the clearance its cells
+    # have, and a shortcut spanning it and the main route would drag that low target along
+    # the whole chord (flying the band instead of the core the search chose).
+    cells = [parts[0][0]]
+    jumps = [parts[0][1]]
+    waypoints = []
+    waypoint_clearance = []
+    below = 0
+    for number, (part_cells, part_jumps) in enumerate(parts):
+        reduction = reduce_path(inflated, part_cells, part_jumps)
+        skip = 1 if number else 0
+        if number:
+            cells.append(part_cells[1:])
+            jumps.append(part_jumps[1:])
+        waypoints.append(np.asarray(reduction.waypoints, dtype=np.float64)[skip:])
+        waypoint_clearance.append(np.asarray(reduction.waypoint_clearance_m, dtype=float)[skip:])
+        below += len(reduction.segments_below_radius)
+    cells = np.concatenate(cells)
+    waypoints = np.concatenate(waypoints)
+    legs = np.diff(waypoints, axis=0)
+    length_cells = _octile_length(cells)
+    return GridPath(
+        cells=_readonly(cells),
+        jump_points=_readonly(np.concatenate(jumps).astype(np.int64)),
+        waypoints=_readonly(waypoints),
+        waypoint_clearance_m=_readonly(np.concatenate(waypoint_clearance)),
+        length_cells=length_cells,
+        length_m=length_cells * res,
+        waypoints_length_m=float(np.hypot(legs[:, 0], legs[:, 1]).sum() * res),
+        expansions=int(expansions),
+        # Audited independently of the reduction: exact, continuous, along the flown legs.
+        min_clearance_m=polyline_clearance_m(inflated, waypoints),
+        resolution_m=float(res),
+        mode=inflated.mode,
+        start_in_band=bool(start_in_band),
+        goal_in_band=bool(goal_in_band),
+        start=start,
+        goal=goal,
+        start_snapped_from=start_from,
+        goal_snapped_from=goal_from,
+        legs_below_radius=int(below),
+    )
