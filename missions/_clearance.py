@@ -14,7 +14,8 @@ from planner.clearance import point_clearance_m
 
 __all__ = ["corner_slack_m", "sample_segments"]
 
-_STEP_CELLS = 0.25
+# An eighth of a cell: the half-step allowance costs 1/16 cell of slack.
+_STEP_CELLS = 0.125
 
 
 def sample_segments(
@@ -42,7 +43,17 @@ def sample_segments(
     return points, segment, t
 
 
-def corner_slack_m(inflated, waypoints_xy: np.ndarray, radius_m: float) -> np.ndarray:
+def _box_distance_m(xy: np.ndarray, box: tuple[int, int], resolution_m: float) -> np.ndarray:
+    """Distance from points inside the map rectangle to its edge (metres; < 0 outside)."""
+    width, height = box
+    x, y = xy[:, 0], xy[:, 1]
+    cells = np.minimum(np.minimum(x + 0.5, width - 0.5 - x), np.minimum(y + 0.5, height - 0.5 - y))
+    return cells * resolution_m
+
+
+def corner_slack_m(
+    inflated, waypoints_xy: np.ndarray, radius_m: float, fence_box: tuple[int, int] | None = None
+) -> np.ndarray:
     """Largest safe acceptance radius at each waypoint of a polyline (metres; index 0 too).
 
     A vehicle that switches to the next waypoint anywhere inside a disc of radius R around
@@ -54,16 +65,24 @@ def corner_slack_m(inflated, waypoints_xy: np.ndarray, radius_m: float) -> np.nd
     - every point q at fraction t along an adjacent segment (counted from w_i) has
       ``clearance(q) - r >= (1 - t) R``.
 
-    The incoming segment is included too, for vehicles that start turning early.
+    The incoming segment is included too, for vehicles that start turning early. With
+    `fence_box` ``(width, height)`` the centre must also stay inside the map rectangle (an
+    inclusion fence at the map boundary), with the same geometry and 0 in place of r.
     """
     w = np.asarray(waypoints_xy, dtype=np.float64).reshape(-1, 2)
     k = len(w)
+    res = inflated.grid.resolution_m
     slack = point_clearance_m(inflated, w) - radius_m
+    if fence_box is not None:
+        slack = np.minimum(slack, _box_distance_m(w, fence_box, res))
     if k < 2:
         return slack
     points, segment, t = sample_segments(w[:-1], w[1:])
-    half_step_m = 0.5 * _STEP_CELLS * inflated.grid.resolution_m
-    margin = point_clearance_m(inflated, points) - half_step_m - radius_m
+    half_step_m = 0.5 * _STEP_CELLS * res
+    margin = point_clearance_m(inflated, points) - radius_m
+    if fence_box is not None:
+        margin = np.minimum(margin, _box_distance_m(points, fence_box, res))
+    margin = margin - half_step_m
     # Segment j joins waypoints j (t = 0) and j + 1 (t = 1). Seen from waypoint j the
     # deviation allowance is (1 - t) R, seen from j + 1 it is t R.
     with np.errstate(divide="ignore", invalid="ignore"):

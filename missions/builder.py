@@ -49,6 +49,8 @@ END_ACTIONS = ("land", "rtl", "loiter")
 FENCE_MODES = ("none", "boundary", "obstacles")
 # PX4 ignores param2 <= 0.01 m and uses NAV_ACC_RAD instead (navigator mission_block.cpp).
 _PX4_IGNORED_RADIUS_M = 0.01
+# ArduCopter's WPNAV_RADIUS range is 5..1000 cm (AC_WPNav parameter table).
+_ARDUCOPTER_MIN_WPNAV_RADIUS_CM = 5
 
 
 def _number(name: str, value: object, *, positive: bool = False, allow_none: bool = False):
@@ -229,7 +231,10 @@ def build_mission(
 
     polyline, joins = _join(paths)
     lat, lon = georef.cell_to_geodetic(polyline)
-    slack = corner_slack_m(inflated, polyline, drone.radius_m)
+    # A boundary fence is an obstacle for the vehicle's centre: corners near the map edge
+    # must not be cut across it.
+    fence_box = (grid.width, grid.height) if settings.fence != "none" else None
+    slack = corner_slack_m(inflated, polyline, drone.radius_m, fence_box)
     notes: list[str] = []
 
     actions: list[Action] = [
@@ -271,6 +276,10 @@ def build_mission(
             "that altitude clears every obstacle"
         )
     items = tuple(to_item(a, seq=i, current=int(i == 0)) for i, a in enumerate(actions))
+    notes.append(
+        "start the mission with the vehicle on the ground at the planned home (the start "
+        "cell): the route is only checked from there"
+    )
 
     notes += _radius_notes(slack, radii, settings, first_waypoint_seq)
     if settings.firmware == "ardupilot":
@@ -347,6 +356,12 @@ def _ardupilot_notes(slack, settings) -> list[str]:
             f"waypoint: set WPNAV_RADIUS <= {safe_cm} cm for this route (smallest corner "
             f"slack {corners.min():.3f} m)"
         )
+        if safe_cm < _ARDUCOPTER_MIN_WPNAV_RADIUS_CM:
+            notes.append(
+                f"WARNING ArduCopter's smallest WPNAV_RADIUS is "
+                f"{_ARDUCOPTER_MIN_WPNAV_RADIUS_CM} cm, more than this route's safe "
+                f"{safe_cm} cm: widen the safety margin or fly it with PX4"
+            )
     if settings.hold_s and not float(settings.hold_s).is_integer():
         notes.append(
             f"ArduCopter holds whole seconds only: hold {settings.hold_s:g} s is flown as "

@@ -187,10 +187,26 @@ def test_open_space_radius_is_capped_at_the_maximum():
         inflated,
         georef,
         drone,
-        FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, max_acceptance_radius_m=2.0),
+        FlightSettings(
+            cruise_alt_m=10, cruise_speed_m_s=3, max_acceptance_radius_m=2.0, fence="none"
+        ),
     )
     assert mission.items[2].param2 == 2.0
     assert any("capped at 2 m" in n for n in mission.notes)
+
+
+def test_boundary_fence_limits_radii_near_the_map_edge():
+    inflated, georef, drone, _ = block_world()
+    # 1.5 m from the south edge of the map: a wider radius could cut across the fence.
+    path = grid_path([[1, 18], [18, 18]], 1.0)
+    mission = build_mission(
+        path,
+        inflated,
+        georef,
+        drone,
+        FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, fence="boundary"),
+    )
+    assert 1.3 <= mission.items[2].param2 <= 1.5
 
 
 def test_ardupilot_notes_give_the_largest_safe_wpnav_radius_in_cm():
