@@ -288,6 +288,8 @@ class PlanResult:
             "grid_length_m": float(self.path.length_m),
             "min_clearance_m": _finite_or_none(self.path.min_clearance_m),
             "expansions": int(self.path.expansions),
+            "legs_below_radius": int(sum(getattr(leg, "legs_below_radius", 0) for leg in
+                                         self.legs)),
             "legs": [
                 {
                     "cells": len(leg.cells),
@@ -329,6 +331,12 @@ class PlanResult:
             f"mission: {len(self.mission.items)} items for {self.mission.firmware}, "
             f"{len(self.mission.fence)} fence items",
         ]
+        below = sum(getattr(leg, "legs_below_radius", 0) for leg in self.legs)
+        if below:
+            lines.append(
+                f"WARNING: {below} flown leg(s) pass closer to an obstacle than the drone radius "
+                "(a grid step cutting a corner that could not be repaired): see the figure"
+            )
         if self.rtl_line_clearance_m is not None and self.rtl_line_clearance_m < (
             self.drone.radius_m
         ):
@@ -895,13 +903,14 @@ def run_simulator(
     `on_ready` receives one line saying where it listens (with the real port when the
     requested one was 0), once it answers.
     """
-    home, _ = _sim_home(options.scenario_or_map)
+    home, scenario = _sim_home(options.scenario_or_map)
+    drone = scenario.drone if scenario is not None and scenario.source is not None else None
     simulator = FlightSimulator(
         home=home,
         params=FlightParams(
             profile=options.profile,
-            cruise_speed_m_s=options.cruise_speed_m_s,
-            max_accel_m_s2=options.max_accel_m_s2,
+            cruise_speed_m_s=drone.cruise_speed_m_s if drone else options.cruise_speed_m_s,
+            max_accel_m_s2=drone.max_accel_m_s2 if drone else options.max_accel_m_s2,
             time_scale=options.time_scale,
         ),
     )
@@ -1190,8 +1199,8 @@ def run_demo(
     with vehicle:
         url = f"udpout:127.0.0.1:{vehicle.port}"
         with _open_link(url, signing_key=key, timeout_s=link_settings.timeout_s) as link:
-            upload = upload_mission(link, plan.mission, verify=True, progress=progress,
-                                    firmware=profile)
+            # The firmware is detected from the autopilot's heartbeat, as for a real vehicle.
+            upload = upload_mission(link, plan.mission, verify=True, progress=progress)
             started = time.monotonic()
             _command(link, 400, (1.0,))  # MAV_CMD_COMPONENT_ARM_DISARM: arm
             _command(link, 300, (0.0, 0.0))  # MAV_CMD_MISSION_START: from the current item

@@ -275,26 +275,51 @@ def test_upload_of_a_missing_file_exits_2(capsys, tmp_path):
 # -- sim --------------------------------------------------------------------------------------
 
 
-def test_sim_process_answers_an_upload_and_exits_0_on_sigint(capsys, tmp_path):
-    plan_file = small_mission_file(tmp_path)
+def start_sim(*extra: str) -> tuple[subprocess.Popen, str, int]:
     process = subprocess.Popen(
-        [sys.executable, "-m", "missionctl", "sim", "--listen", "127.0.0.1:0",
-         "--profile", "ardupilot", "--loss", "0.05", "--seed", "1"],
+        [sys.executable, "-m", "missionctl", "sim", "--listen", "127.0.0.1:0", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
     )
+    line = process.stdout.readline()  # bounded: the process prints it or exits
+    match = re.search(r"udpout:127\.0\.0\.1:(\d+)", line)
+    if not match:
+        process.kill()
+        _, stderr = process.communicate()
+        raise AssertionError(f"sim did not start: {line!r} {stderr}")
+    return process, line, int(match.group(1))
+
+
+def stop_sim(process: subprocess.Popen, sig: int) -> tuple[str, str]:
     try:
-        line = process.stdout.readline()  # bounded: the process prints it or dies
-        match = re.search(r"udpout:127\.0\.0\.1:(\d+)", line)
-        assert match, (line, process.stderr.read() if process.poll() is not None else "")
-        code, out, err = run(capsys, "upload", str(plan_file), "--connect",
-                             f"udpout:127.0.0.1:{match.group(1)}", "--json")
-        assert code == 0, err
-        assert json.loads(out)["verified"] is True
-        process.send_signal(signal.SIGINT)
-        stdout, stderr = process.communicate(timeout=15)
+        process.send_signal(sig)
+        return process.communicate(timeout=15)
     finally:
         if process.poll() is None:
             process.kill()
             process.communicate()
+
+
+def test_sim_process_answers_an_upload_and_exits_0_on_sigint(capsys, tmp_path):
+    plan_file = small_mission_file(tmp_path)
+    process, line, port = start_sim("--profile", "ardupilot", "--loss", "0.05", "--seed", "1",
+                                    "--map", "warehouse")
+    try:
+        assert "ardupilot autopilot" in line and "loss=0.05" in line
+        # --map: home is the scenario's start cell, (4, 20) of the warehouse at 0.5 m/cell.
+        lat, lon = (float(v) for v in re.search(r"home ([\d.]+), ([\d.]+)", line).groups())
+        assert abs(lat - 47.397742) < 1e-3 and abs(lon - 8.545594) < 1e-3
+        code, out, err = run(capsys, "upload", str(plan_file), "--connect",
+                             f"udpout:127.0.0.1:{port}", "--json")
+        assert code == 0, err
+        assert json.loads(out)["verified"] is True
+    finally:
+        stdout, stderr = stop_sim(process, signal.SIGINT)
     assert process.returncode == 0, stderr
     assert "simulator stopped" in stdout and "Traceback" not in stderr
+
+
+def test_sim_process_exits_0_on_sigterm():
+    process, _, _ = start_sim()
+    stdout, stderr = stop_sim(process, signal.SIGTERM)
+    assert process.returncode == 0, stderr
+    assert "simulator stopped" in stdout
