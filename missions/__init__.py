@@ -8,7 +8,14 @@ from missions.errors import (
     MissionValueError,
     ScenarioError,
 )
-from missions.formats import FORMATS, dumps_mission, loads_mission, read_mission, write_mission
+from missions.formats import (
+    FORMATS,
+    dumps_mission,
+    loads_mission,
+    not_kept,
+    read_mission,
+    write_mission,
+)
 from missions.geofence import Geofence, build_geofence
 from missions.georef import GeoReference
 from missions.items import Command, Frame, MissionItem, MissionType
@@ -71,6 +78,7 @@ __all__ = [
     "from_item",
     "load_scenario",
     "loads_mission",
+    "not_kept",
     "parse_scenario",
     "plan_legs",
     "read_mission",

@@ -99,6 +99,28 @@ class GeoReference:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "map_height_cells", int(height))
 
+    @classmethod
+    def for_grid(
+        cls,
+        grid,
+        *,
+        origin_lat_deg: float,
+        origin_lon_deg: float,
+        rotation_deg: float = 0.0,
+        home_alt_amsl_m: float = 0.0,
+    ) -> GeoReference:
+        """The geo-reference of an `OccupancyGrid` (or `InflatedGrid`): its resolution and
+        height, placed at the given south-west corner."""
+        occupancy = getattr(grid, "grid", grid)
+        return cls(
+            origin_lat_deg=origin_lat_deg,
+            origin_lon_deg=origin_lon_deg,
+            resolution_m=occupancy.resolution_m,
+            map_height_cells=occupancy.height,
+            rotation_deg=rotation_deg,
+            home_alt_amsl_m=home_alt_amsl_m,
+        )
+
     # -- grid <-> tangent plane ----------------------------------------------------------
 
     def _axes(self) -> tuple[float, float]:

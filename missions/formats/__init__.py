@@ -29,7 +29,14 @@ from missions.formats import geojson, qgc_plan, wpl
 from missions.formats._common import read_bytes, write_atomic
 from missions.mission import FIRMWARES, Mission
 
-__all__ = ["FORMATS", "dumps_mission", "loads_mission", "read_mission", "write_mission"]
+__all__ = [
+    "FORMATS",
+    "dumps_mission",
+    "loads_mission",
+    "not_kept",
+    "read_mission",
+    "write_mission",
+]
 
 FORMATS = {".plan": qgc_plan, ".waypoints": wpl, ".geojson": geojson}
 
@@ -66,6 +73,33 @@ def dumps_mission(mission: Mission, fmt: str) -> str:
     return FORMATS[fmt].dumps(mission)
 
 
+def not_kept(mission: Mission, fmt: str) -> tuple[str, ...]:
+    """What of `mission` a file of format `fmt` cannot hold (empty: it reads back equal)."""
+    if fmt not in FORMATS:
+        raise MissionFileError(f"unknown mission format {fmt!r}")
+    lost = []
+    if fmt == ".geojson":
+        return ()
+    if mission.notes:
+        lost.append(f"{len(mission.notes)} builder notes")
+    if fmt == ".waypoints":
+        if mission.fence:
+            lost.append(f"the geofence ({len(mission.fence)} items)")
+        if mission.rally:
+            lost.append(f"{len(mission.rally)} rally points")
+        lost.append(f"the firmware ({mission.firmware}); say it when reading")
+        return tuple(lost)
+    real = mission.real_items
+    if any(item.current != int(index == 0) for index, item in enumerate(real)):
+        lost.append("current flags (a .plan makes the first item current)")
+    if any(item.autocontinue > 1 for item in real):
+        lost.append("autocontinue values above 1 (a .plan stores a boolean)")
+    placeholder = mission.home_placeholder()
+    if mission.firmware == "ardupilot" and mission.items and mission.items[0] != placeholder:
+        lost.append("the seq-0 item, which is not the planned-home placeholder")
+    return tuple(lost)
+
+
 def read_mission(path: str | os.PathLike, *, firmware: str | None = None) -> Mission:
     """Read a mission file; the format follows the extension.
 
@@ -88,8 +122,14 @@ def read_mission(path: str | os.PathLike, *, firmware: str | None = None) -> Mis
     return loads_mission(read_bytes(name), fmt, source=name, firmware=firmware)
 
 
-def write_mission(mission: Mission, path: str | os.PathLike) -> None:
+def write_mission(mission: Mission, path: str | os.PathLike) -> tuple[str, ...]:
     """Write `mission` atomically; the format follows the extension.
+
+    Returns
+    -------
+    tuple of str
+        What the format could not keep (`not_kept`), for the caller to tell the user;
+        empty when the file reads back as the same mission.
 
     Raises
     ------
@@ -102,3 +142,4 @@ def write_mission(mission: Mission, path: str | os.PathLike) -> None:
     """
     fmt = _format_of(path)
     write_atomic(path, dumps_mission(mission, fmt))
+    return not_kept(mission, fmt)

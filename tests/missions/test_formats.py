@@ -424,3 +424,13 @@ def test_readme_example_paths_are_plain_files(tmp_path):
     mission = built()
     write_mission(mission, str(tmp_path / "A.PLAN"))
     assert read_mission(Path(tmp_path / "A.PLAN")).items == mission.items
+
+
+def test_write_mission_says_what_the_format_cannot_keep(tmp_path):
+    mission = built("ardupilot")
+    assert write_mission(mission, tmp_path / "a.geojson") == ()
+    lost = write_mission(mission, tmp_path / "a.waypoints")
+    assert any("geofence (4 items)" in x for x in lost) and any("firmware" in x for x in lost)
+    lost = write_mission(mission, tmp_path / "a.plan")
+    assert lost == (f"{len(mission.notes)} builder notes",)
+    assert write_mission(replace(mission, notes=()), tmp_path / "b.plan") == ()

@@ -143,3 +143,11 @@ def test_inverse_rejects_out_of_range_latitudes():
     g = GeoReference(**ZURICH, resolution_m=1.0, map_height_cells=10)
     with pytest.raises(GeoReferenceError):
         g.geodetic_to_cell([95.0], [8.0])
+
+
+def test_for_grid_takes_resolution_and_height_from_the_grid():
+    from planner import OccupancyGrid
+
+    grid = OccupancyGrid(blocked=np.zeros((7, 3), dtype=bool), resolution_m=0.2)
+    g = GeoReference.for_grid(grid, **ZURICH, rotation_deg=5.0)
+    assert (g.resolution_m, g.map_height_cells, g.rotation_deg) == (0.2, 7, 5.0)
