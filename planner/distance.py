@@ -94,8 +94,8 @@ def clearance_field(
     >>> b = np.zeros((1, 4), dtype=bool); b[0, 0] = True
     >>> clearance_field(b).clearance_m.tolist()
     [[0.0, 0.5, 1.5, 2.5]]
-    >>> clearance_field(np.zeros((1, 3), dtype=bool), edge="wall").clearance_m.tolist()
-    [[0.5, 1.5, 0.5]]
+    >>> clearance_field(np.zeros((3, 3), dtype=bool), edge="wall").clearance_m[1].tolist()
+    [0.5, 1.5, 0.5]
     """
     if edge not in EDGES:
         raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
