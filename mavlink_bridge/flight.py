@@ -230,6 +230,12 @@ class Trajectory:
         return float(self.time_s[-1] - self.time_s[0]) if len(self) else 0.0
 
     @property
+    def airborne_s(self) -> float:
+        """Simulated time from the first to the last sample above the ground (5 cm)."""
+        up = np.flatnonzero(self.alt_m > 0.05)
+        return float(self.time_s[up[-1]] - self.time_s[up[0]]) if up.size else 0.0
+
+    @property
     def horizontal_length_m(self) -> float:
         """Horizontal distance flown."""
         if len(self) < 2:

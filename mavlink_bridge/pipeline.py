@@ -956,7 +956,7 @@ class DemoReport:
     upload_retries : int
     verified : bool
     flight_seconds : float
-        Simulated flight time (takeoff to disarm).
+        Simulated time in the air (takeoff to touchdown).
     wall_seconds : float
         Real time the flight took.
     flown_length_m : float
@@ -1226,7 +1226,7 @@ def run_demo(
         upload_seconds=upload.seconds,
         upload_retries=upload.retries,
         verified=upload.verified,
-        flight_seconds=trajectory.duration_s,
+        flight_seconds=trajectory.airborne_s,
         wall_seconds=wall,
         flown_length_m=trajectory.horizontal_length_m,
         flown_min_clearance_m=flown.min_clearance_m,

@@ -301,6 +301,7 @@ def test_trajectory_is_recorded_while_armed_in_wgs84():
     flight.run()
     traj = flight.sim.trajectory()
     assert len(traj) > 100 and traj.duration_s > 20
+    assert 15 < traj.airborne_s < traj.duration_s
     assert traj.alt_m.max() == pytest.approx(5.0, abs=0.3)
     assert traj.horizontal_length_m == pytest.approx(80.0, rel=0.05)
     assert abs(traj.lat_deg[0] - HOME.lat_deg) < 1e-6

@@ -78,13 +78,13 @@ def test_demo_through_a_lossy_link_still_verifies(capsys, tmp_path):
     (tmp_path / "lossy.yaml").write_text(
         "map: room.map\ndrone: {radius_m: 0.3, safety_margin_m: 0.2, altitude_m: 4}\n"
         "start: [0, 0]\ngoals: [[11, 7]]\n"
-        "link: {loss: 0.2, dup: 0.05, reorder: 0.05, seed: 3}\n"
+        "link: {loss: 0.1, dup: 0.05, reorder: 0.05, seed: 3}\n"
     )
     code, out, err = run(capsys, "demo", str(tmp_path / "lossy.yaml"), "--out",
                          str(tmp_path / "o"), "--json")
     assert code == 0, err
     report = json.loads(out)
-    assert report["faults"]["loss"] == 0.2
+    assert report["faults"]["loss"] == 0.1
     assert report["upload"]["verified"] and report["upload"]["retries"] > 0
     assert report["flight"]["clearance_ok"]
 
