@@ -35,6 +35,7 @@ from mavlink_bridge.flight import FlightParams, FlightSimulator, trajectory_clea
 from mavlink_bridge.link import connect
 from mavlink_bridge.signing import SigningConfig, load_key
 from missions import (
+    FORMATS,
     FlightSettings,
     GeoReference,
     HomePosition,
@@ -704,6 +705,13 @@ def download_to_file(
 ) -> TransferReport:
     """Download the vehicle's mission, fence and rally and write them to `out` (by extension)."""
     out = Path(out)
+    if out.suffix.lower() not in FORMATS:
+        # Checked before talking to the vehicle, so a typo costs nothing.
+        raise MissionFileError(
+            f"unknown mission file extension {out.suffix!r}; use one of "
+            f"{', '.join(sorted(FORMATS))}",
+            path=str(out),
+        )
     if out.parent != Path() and not out.parent.exists():
         _ensure_dir(out.parent)
     with _open_link(connect, signing_key=signing_key, timeout_s=timeout_s,

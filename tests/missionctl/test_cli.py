@@ -266,6 +266,13 @@ def test_nobody_listening_exits_4_within_the_timeout(capsys, tmp_path):
     assert code == 4
 
 
+def test_download_to_an_unknown_format_exits_2_before_connecting(capsys, tmp_path):
+    start = time.monotonic()
+    code, _, err = run(capsys, "download", "--connect", "udpout:127.0.0.1:9", "--timeout", "5",
+                       "--out", str(tmp_path / "mission.kml"))
+    assert code == 2 and ".kml" in err and time.monotonic() - start < 2.0
+
+
 def test_upload_of_a_missing_file_exits_2(capsys, tmp_path):
     code, _, err = run(capsys, "upload", str(tmp_path / "none.plan"), "--connect",
                        "udpout:127.0.0.1:9", "--timeout", "0.3")
