@@ -752,7 +752,11 @@ class ArduPilotMissionServer:
     def _on_item(self, message, prot: _ApItemProtocol, now: float) -> None:
         src = _src(message)
         if not prot.receiving:
-            return  # no upload: ArduPilot drops it (INTERNAL_ERROR on a real vehicle)
+            # GCS_MAVLINK::handle_mission_item: no upload in progress -> ERROR. So a GCS whose
+            # final ACK was lost and that re-sends the last item hears ERROR, not ACCEPTED
+            # (unlike PX4); it has to read the mission back to learn that it arrived.
+            self._ack(src, ERROR, prot.mission_type)
+            return
         if message.seq != prot.request_i:
             self.ignored_out_of_sequence += 1
             self._ack(src, INVALID_SEQUENCE, prot.mission_type)  # and keep going

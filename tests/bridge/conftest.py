@@ -13,7 +13,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from loopback_helpers import FakeClock, RawGcs  # noqa: E402
+from loopback_helpers import FakeClock, RawGcs
 
 
 @pytest.fixture

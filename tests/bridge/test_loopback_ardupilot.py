@@ -184,3 +184,14 @@ def test_ardupilot_download_during_upload_is_denied(ardupilot, raw_gcs):
     assert gcs.recv("MISSION_REQUEST")
     gcs.mav.mission_request_list_send(1, 1, 0)
     assert gcs.recv("MISSION_ACK").type == DENIED
+
+
+def test_ardupilot_answers_item_after_completion_with_error_not_a_second_ack(ardupilot, raw_gcs):
+    """Unlike PX4, ArduPilot does not re-ACK a repeated last item: a GCS that lost the final
+    ACK hears ERROR and must read the mission back to know it arrived."""
+    gcs = raw_gcs(ardupilot.port)
+    items = waypoints(3)
+    assert gcs.upload(items).type == ACCEPTED
+    gcs.send_item(items[2])
+    assert gcs.recv("MISSION_ACK").type == ERROR
+    assert len(ardupilot.stored(0)) == 3
