@@ -472,6 +472,8 @@ class FlightSimulator:
         if self.params.profile == "ardupilot" and not self._armed:
             # ArduCopter answers MISSION_START only when armed (GCS_MAVLink_Copter).
             return _RESULT_FAILED
+        if first == 0 and last == 0 and self._running():
+            return _RESULT_ACCEPTED  # a retransmitted MISSION_START: already flying it
         if first > 0 or last > 0:
             if not first_real <= first < len(items) or (last and last < first):
                 return _RESULT_DENIED
@@ -492,6 +494,8 @@ class FlightSimulator:
             items = missions.stored(MissionType.MISSION)
             if not items:
                 return _RESULT_DENIED
+            if self._running():
+                return _RESULT_ACCEPTED
             self._last_seq = None
             self._enter_mission(missions.current_seq, missions)
             return _RESULT_ACCEPTED
@@ -513,6 +517,8 @@ class FlightSimulator:
             items = missions.stored(MissionType.MISSION)
             if len(items) <= 1:
                 return _RESULT_DENIED
+            if self._running():
+                return _RESULT_ACCEPTED
             self._last_seq = None
             self._enter_mission(max(1, missions.current_seq), missions)
             return _RESULT_ACCEPTED
@@ -522,6 +528,10 @@ class FlightSimulator:
             return self._begin_land()
         self._leave_auto(name)
         return _RESULT_ACCEPTED
+
+    def _running(self) -> bool:
+        """Executing the mission now (a repeated start or mode change changes nothing)."""
+        return self._phase is _Phase.MISSION and not self._mission_complete
 
     def _enter_mission(self, start: int, missions: MissionStore) -> None:
         self._mission_mode = True

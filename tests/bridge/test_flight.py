@@ -239,6 +239,19 @@ def test_set_mode_auto_mission_starts_the_mission():
     assert sim2.mode == "AUTO.MISSION"
 
 
+def test_repeated_mission_start_does_not_restart_the_current_leg():
+    reference = start(items=square_mission(radius=0.5))
+    reference.run()
+    flight = start(items=square_mission(radius=0.5))
+    flight.run(until=lambda sim: 2 in sim.reached, limit_s=60)
+    # A retransmitted MISSION_START (its ACK was lost) while flying to item 3.
+    assert flight.sim.on_command(300, START, flight.store) == 0
+    assert flight.sim.on_set_mode(1, PX4_MODES["AUTO.MISSION"], flight.store) == 0
+    flight.run()
+    np.testing.assert_allclose(flight.sim.trajectory().east_m,
+                               reference.sim.trajectory().east_m, atol=1e-9)
+
+
 def test_mission_start_without_a_mission_is_denied():
     sim = FlightSimulator(home=HOME)
     store = WritableMissionStore()
