@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import itertools
 import json
 import os
 import platform
@@ -40,7 +41,7 @@ if str(REPO) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(REPO))
 
 from planner import DroneSpec, NoPathError, PlannerError, inflate, plan_path  # noqa: E402
-from planner.clearance import centre_clearance_m  # noqa: E402
+from planner.clearance import centre_clearance_m, point_clearance_m  # noqa: E402
 from planner.jps import JumpPointSearch  # noqa: E402
 from planner.movingai import read_movingai_map, read_scenarios  # noqa: E402
 from planner.reduction import reduce_path  # noqa: E402
@@ -79,6 +80,29 @@ def _median(values):
     return float(statistics.median(values)) if values else None
 
 
+def _share_below_requirement(inflated, waypoints: np.ndarray, step: float = 0.1) -> float:
+    """Fraction of the flown length closer to an obstacle than the mode requires at that
+    spot (``required_m`` of the cell under it, never below r): band lead-ins of endpoints that
+    start inside the margin, and chords that keep only the lowest target of the cells they
+    replace."""
+    req = np.maximum(np.asarray(inflated.required_m), inflated.drone.radius_m)
+    h, w = req.shape
+    total = short = 0.0
+    for a, b in itertools.pairwise(waypoints):
+        length = float(np.hypot(*(b - a)))
+        if length == 0.0:
+            continue
+        n = max(2, int(np.ceil(length / step)))
+        t = (np.arange(n) + 0.5) / n
+        p = a[None, :] + t[:, None] * (b - a)[None, :]
+        x = np.clip(np.floor(p[:, 0] + 0.5).astype(int), 0, w - 1)
+        y = np.clip(np.floor(p[:, 1] + 0.5).astype(int), 0, h - 1)
+        clear = point_clearance_m(inflated, p)
+        short += length * float(np.mean(clear < req[y, x] - 1e-9))
+        total += length
+    return short / total if total else 0.0
+
+
 def run_map(name: str, queries: int) -> dict:
     """All modes on one map; returns the row dict for the table."""
     grid = read_movingai_map(MOVINGAI / f"{name}.map", resolution_m=1.0)
@@ -104,6 +128,8 @@ def run_map(name: str, queries: int) -> dict:
         t_inflate = time.perf_counter() - t0
         lengths: list[float | None] = []
         clearances: list[float] = []
+        band_share: list[float] = []
+        grid_share: list[float] = []
         steps = below_target = below_radius = repaired = legs_below_radius = 0
         failures: dict[str, int] = {}
         t0 = time.perf_counter()
@@ -121,6 +147,11 @@ def run_map(name: str, queries: int) -> dict:
                 continue
             lengths.append(float(path.waypoints_length_m))
             clearances.append(float(path.min_clearance_m))
+            if mode != "none":
+                band_share.append(_share_below_requirement(inflated, np.asarray(path.waypoints)))
+                grid_share.append(
+                    _share_below_requirement(inflated, np.asarray(path.cells, dtype=float))
+                )
             audit = reduce_path(inflated, path.cells, path.jump_points)
             steps += audit.grid_steps
             below_target += audit.grid_steps_below_target
@@ -136,6 +167,9 @@ def run_map(name: str, queries: int) -> dict:
             "solvable": sum(v is not None for v in lengths),
             "median_min_clearance_m": _median([c for c in clearances if np.isfinite(c)]),
             "min_min_clearance_m": float(min(clearances)) if clearances else None,
+            "median_share_below_requirement": _median(band_share),
+            "max_share_below_requirement": float(max(band_share)) if band_share else None,
+            "median_grid_share_below_requirement": _median(grid_share),
             "grid_steps": steps,
             "grid_steps_below_target": below_target,
             "grid_steps_below_radius": below_radius,
@@ -164,6 +198,10 @@ def run_map(name: str, queries: int) -> dict:
 
 def _pct(v):
     return "-" if v is None else f"{100.0 * v:+.1f}%"
+
+
+def _pct0(v):
+    return "-" if v is None else f"{100.0 * v:.1f}%"
 
 
 def _m(v):
@@ -206,11 +244,16 @@ def render_markdown(result: dict) -> str:
         "",
         "Grid-path audit: steps of the JPS cell path whose straight segment dips below the"
         " clearance target between two cell centres that both meet it (diagonal steps past an"
-        " obstacle corner), below the drone radius, repaired by a detour point, and flown legs"
-        " left below r.",
+        " obstacle corner), below the drone radius, repaired by a detour point, flown legs"
+        " left below r, and the share of the route's length closer to an obstacle than the mode"
+        " requires at that spot (`required_m` of the cell under it), for the grid path and the"
+        " flown polyline: band lead-ins of endpoints inside the margin count in both; the"
+        " difference is what chords cost (a chord keeps the lowest target of the cells it"
+        " replaces).",
         "",
-        "| map | mode | grid steps | below target | below r | repaired | legs below r |",
-        "|---|---|---:|---:|---:|---:|---:|",
+        "| map | mode | grid steps | below target | below r | repaired | legs below r"
+        " | below requirement: grid path / flown (median) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for row in result["maps"]:
         for k in MODES:
@@ -218,7 +261,9 @@ def render_markdown(result: dict) -> str:
             lines.append(
                 f"| {row['map']} | {k} | {a['grid_steps']} | {a['grid_steps_below_target']}"
                 f" | {a['grid_steps_below_radius']} | {a['repaired_steps']}"
-                f" | {a['legs_below_radius']} |"
+                f" | {a['legs_below_radius']}"
+                f" | {_pct0(a['median_grid_share_below_requirement'])}"
+                f" / {_pct0(a['median_share_below_requirement'])} |"
             )
     warn = result.get("local_below_obstacle", [])
     lines += [""]

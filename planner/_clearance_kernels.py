@@ -387,3 +387,104 @@ def polyline_clearance(blocked, centre, wall, pts):
         if d < best:
             best = d
     return best
+
+
+@njit(cache=True, inline="always")
+def _local_target(req, centre, scale, floor, own, x, y):
+    """A cell's pointwise clearance target (cells), never below `floor`: its requirement;
+    for a band cell (clearance below requirement) the requirement still holds - a chord may
+    not cut through a safety band the grid path went round - unless the cell is one of the
+    path's own (`own`: sorted ``y * width + x`` keys), e.g. a lead-in from an endpoint inside
+    the band, where it is the cell's own clearance."""
+    t = req[y, x] * scale
+    c = centre[y, x]
+    if c < t:
+        key = y * req.shape[1] + x
+        i = np.searchsorted(own, key)
+        if i < own.shape[0] and own[i] == key:
+            t = c
+    if t < floor:
+        t = floor
+    return t
+
+
+@njit(cache=True, inline="always")
+def _piece_fails(blocked, centre, wall, cx, cy, px0, py0, px1, py1, base, target):
+    """Whether some point of the piece (inside cell (cx, cy)'s square) has clearance below
+    max(base, target - m), m the piece's largest distance from the cell centre."""
+    h, w = blocked.shape
+    c = centre[cy, cx]
+    m = max(math.hypot(px0 - cx, py0 - cy), math.hypot(px1 - cx, py1 - cy))
+    need = max(base, target - m)
+    need_tol = need - TOL
+    if c - m >= need_tol:
+        return False
+    if c + _point_segment(cx, cy, px0, py0, px1, py1) < need_tol:
+        return True
+    if wall and min(_wall_point(px0, py0, w, h), _wall_point(px1, py1, w, h)) < need_tol:
+        return True
+    d = _annulus_min(cx, cy, c - TOL, need + m + TOL, blocked, px0, py0, px1, py1,
+                     np.inf, need_tol)
+    return d < need_tol
+
+
+@njit(cache=True)
+def leg_clears(blocked, centre, wall, req, scale, floor, own, ax, ay, bx, by, base):
+    """Whether every point p of ab keeps clearance >= max(base, T(c) - m).
+
+    c is the cell p lies in, T(c) its `_local_target` and m <= 0.71 the distance from c's
+    centre of the farthest point of p's piece: the target a cell centre has, relaxed by
+    1-Lipschitz continuity across the cell, so that a grid step between two cells that meet
+    their targets always passes this part of the test (its points are no farther from their
+    centres than that). The segment is walked cell by cell (Amanatides & Woo); a point on a
+    cell boundary belongs to both stretches. Stretches are cut into pieces of at most
+    `PIECE`.
+    """
+    h, w = blocked.shape
+    dx = bx - ax
+    dy = by - ay
+    ix = _clamp_cell(ax, w)
+    iy = _clamp_cell(ay, h)
+    sx = 1 if dx > 0 else -1
+    sy = 1 if dy > 0 else -1
+    inf = np.inf
+    if dx != 0.0:
+        t_max_x = ((ix + 0.5 * sx) - ax) / dx
+        t_dx = 1.0 / abs(dx)
+    else:
+        t_max_x = inf
+        t_dx = inf
+    if dy != 0.0:
+        t_max_y = ((iy + 0.5 * sy) - ay) / dy
+        t_dy = 1.0 / abs(dy)
+    else:
+        t_max_y = inf
+        t_dy = inf
+    length = math.hypot(dx, dy)
+    t = 0.0
+    while True:
+        t_end = min(t_max_x, t_max_y, 1.0)
+        if t_end < t:
+            t_end = t
+        cx = min(max(ix, 0), w - 1)
+        cy = min(max(iy, 0), h - 1)
+        target = _local_target(req, centre, scale, floor, own, cx, cy)
+        n = max(1, math.ceil((t_end - t) * length / PIECE))
+        for k in range(n):
+            s0 = t + (t_end - t) * k / n
+            s1 = t + (t_end - t) * (k + 1) / n
+            if _piece_fails(blocked, centre, wall, cx, cy, ax + s0 * dx, ay + s0 * dy,
+                            ax + s1 * dx, ay + s1 * dy, base, target):
+                return False
+        if t_end >= 1.0:
+            return True
+        t = t_end
+        # Equal crossings pass a corner: step both (the side cells meet the segment in a point).
+        step_x = t_max_x <= t_max_y + 1e-15
+        step_y = t_max_y <= t_max_x + 1e-15
+        if step_x:
+            ix += sx
+            t_max_x += t_dx
+        if step_y:
+            iy += sy
+            t_max_y += t_dy

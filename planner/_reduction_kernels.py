@@ -2,8 +2,15 @@
 
 The path is a sequence of cell centres ``pts[0..n-1]`` with a per-cell clearance target
 ``q[l]``. A shortcut from ``pts[i]`` to ``pts[j]`` replaces the grid sub-path ``i..j`` and is
-allowed iff the straight segment's continuous clearance is >= ``min(q[i..j])``. Waypoints are
-always path cells, so every flown segment corresponds to a well-defined grid sub-path.
+allowed iff every point of the straight segment keeps ``min(q[i..j])`` and, pointwise, the
+target of the cells it passes over (`leg_clears`): a chord into a narrow passage may come as
+close as the passage needs, but not while it still crosses the open space or the safety band
+where the grid path kept the full margin. Waypoints are always path cells, so every flown segment
+corresponds to a well-defined grid sub-path.
+
+``field`` is the tuple ``(req, scale, floor, own)`` of `leg_clears`: the requirement array
+in metres, 1 / resolution, the floor (r, or the tiny "do not touch" target of mode none) and
+the path's own cells as sorted ``y * width + x`` keys.
 """
 
 from __future__ import annotations
@@ -13,7 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
-from planner._clearance_kernels import segment_clears
+from planner._clearance_kernels import leg_clears, segment_clears
 
 
 @njit(cache=True, inline="always")
@@ -26,13 +33,14 @@ def _range_min(q, i, j):
 
 
 @njit(cache=True, inline="always")
-def _visible(blocked, centre, wall, pts, q, i, j):
-    return segment_clears(blocked, centre, wall, pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1],
-                          _range_min(q, i, j))
+def _visible(blocked, centre, wall, field, pts, q, i, j):
+    req, scale, floor, own = field
+    return leg_clears(blocked, centre, wall, req, scale, floor, own,
+                      pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], _range_min(q, i, j))
 
 
 @njit(cache=True)
-def greedy_shortcuts(blocked, centre, wall, pts, q, cand, lookahead):
+def greedy_shortcuts(blocked, centre, wall, field, pts, q, cand, lookahead):
     """Farthest-visible string pulling over the path.
 
     From each anchor, test the candidate points (turning points and jump points) in order;
@@ -57,7 +65,7 @@ def greedy_shortcuts(blocked, centre, wall, pts, q, cand, lookahead):
         fails = 0
         while c < nc and fails <= lookahead:
             e = cand[c]
-            if e > best and _visible(blocked, centre, wall, pts, q, i, e):
+            if e > best and _visible(blocked, centre, wall, field, pts, q, i, e):
                 best = e
                 fails = 0
             elif e > best:
@@ -66,7 +74,7 @@ def greedy_shortcuts(blocked, centre, wall, pts, q, cand, lookahead):
                     hi = e
                     while hi - lo > 1:
                         mid = (lo + hi) // 2
-                        if _visible(blocked, centre, wall, pts, q, i, mid):
+                        if _visible(blocked, centre, wall, field, pts, q, i, mid):
                             lo = mid
                         else:
                             hi = mid
@@ -82,7 +90,7 @@ def greedy_shortcuts(blocked, centre, wall, pts, q, cand, lookahead):
 
 
 @njit(cache=True)
-def pull_waypoints(blocked, centre, wall, pts, q, idx, max_checks, passes):
+def pull_waypoints(blocked, centre, wall, field, pts, q, idx, max_checks, passes):
     """Shorten the polyline by dropping or sliding interior waypoints along the path.
 
     A waypoint is dropped when its neighbours see each other, otherwise moved to the path cell
@@ -98,7 +106,7 @@ def pull_waypoints(blocked, centre, wall, pts, q, idx, max_checks, passes):
             a = idx[k - 1]
             b = idx[k + 1]
             cur = idx[k]
-            if _visible(blocked, centre, wall, pts, q, a, b):
+            if _visible(blocked, centre, wall, field, pts, q, a, b):
                 idx = np.concatenate((idx[:k], idx[k + 1:]))
                 changed = True
                 continue
@@ -117,8 +125,8 @@ def pull_waypoints(blocked, centre, wall, pts, q, idx, max_checks, passes):
                         break
                     m = a + 1 + t
                     checks += 1  # noqa: SIM113 - counts only candidates actually tested
-                    if (_visible(blocked, centre, wall, pts, q, a, m)
-                            and _visible(blocked, centre, wall, pts, q, m, b)):
+                    if (_visible(blocked, centre, wall, field, pts, q, a, m)
+                            and _visible(blocked, centre, wall, field, pts, q, m, b)):
                         idx[k] = m
                         changed = True
                         break

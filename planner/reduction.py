@@ -1,11 +1,18 @@
 """Waypoint reduction: from a grid path to the few straight legs a drone flies.
 
 The grid path visits cell centres and the inflation only checked those centres. The flown
-polyline is checked continuously instead: a shortcut replacing the grid sub-path P is taken only
-if the straight segment keeps, at every point, at least ``min over P of the clearance target``,
-where a cell's target is its ``required_m`` (the mode's k * D) - or its own clearance for an
-endpoint lying inside the safety band - and never less than the drone radius r (mode ``none``
-plans a point robot: the target is only "do not touch an obstacle").
+polyline is checked continuously instead. A cell's clearance target is its ``required_m`` (the
+mode's k * D) - or its own clearance where that is lower (an endpoint inside the safety band) -
+and never less than the drone radius r (mode ``none`` plans a point robot: the target is only
+"do not touch an obstacle"). A shortcut replacing the grid sub-path P is taken only if every
+point of the straight segment keeps
+
+- at least ``min over P of the target`` (the sub-path's own weakest requirement), and
+- at least the target of the cells it passes over (relaxed by at most half a cell diagonal,
+  the slack a grid step between two safe centres has too), so a chord that ends in a narrow
+  passage (low target) still keeps the full margin while it crosses the open space and the
+  safety bands before it. Band cells of the path itself (an endpoint's lead-in) target their
+  own clearance.
 
 Guarantees (mode other than ``none``):
 
@@ -144,17 +151,18 @@ def _polyline_length(pts: np.ndarray, idx: np.ndarray) -> float:
     return float(np.hypot(d[:, 0], d[:, 1]).sum())
 
 
-def _best_of_both_directions(blocked, centre, wall, pts, q, cand) -> np.ndarray:
+def _best_of_both_directions(blocked, centre, wall, field, pts, q, cand) -> np.ndarray:
     """Greedy string pulling is order-dependent: run it from both ends, pull both, keep the
     shorter (ties: the forward one)."""
     n = len(pts)
-    fwd = _rk.greedy_shortcuts(blocked, centre, wall, pts, q, cand, _LOOKAHEAD)
-    fwd = _rk.pull_waypoints(blocked, centre, wall, pts, q, fwd, _PULL_CHECKS, _PULL_PASSES)
+    args = (blocked, centre, wall, field)
+    fwd = _rk.greedy_shortcuts(*args, pts, q, cand, _LOOKAHEAD)
+    fwd = _rk.pull_waypoints(*args, pts, q, fwd, _PULL_CHECKS, _PULL_PASSES)
     rpts = np.ascontiguousarray(pts[::-1])
     rq = np.ascontiguousarray(q[::-1])
     rcand = np.ascontiguousarray((n - 1 - cand)[::-1])
-    bwd = _rk.greedy_shortcuts(blocked, centre, wall, rpts, rq, rcand, _LOOKAHEAD)
-    bwd = _rk.pull_waypoints(blocked, centre, wall, rpts, rq, bwd, _PULL_CHECKS, _PULL_PASSES)
+    bwd = _rk.greedy_shortcuts(*args, rpts, rq, rcand, _LOOKAHEAD)
+    bwd = _rk.pull_waypoints(*args, rpts, rq, bwd, _PULL_CHECKS, _PULL_PASSES)
     bwd = np.ascontiguousarray((n - 1 - bwd)[::-1])
     if _polyline_length(pts, bwd) < _polyline_length(pts, fwd) - 1e-9:
         return bwd
@@ -198,13 +206,19 @@ def reduce_path(inflated, cells, jump_points=None) -> Reduction:
         floor = radius
     q = np.ascontiguousarray(q)
     blocked = grid.blocked
+    # Pointwise targets for chords: the mode's requirement field (0 everywhere for none).
+    req_field = np.ascontiguousarray(inflated.required_m, dtype=np.float64)
+    if req_field.shape != grid.shape:
+        raise ValueError(f"required_m has shape {req_field.shape}, the grid {grid.shape}")
+    own = np.unique(cells[:, 1] * grid.width + cells[:, 0]).astype(np.int64)
+    field = (req_field, 1.0 / res, float(floor), own)
 
     below_q, below_r = _rk.audit_steps(blocked, centre, wall, pts, q, 0.0 if none_mode else radius)
     if len(cells) == 1:
         idx = np.zeros(1, dtype=np.int64)
     else:
         cand = _candidates(cells, jump_points)
-        idx = _best_of_both_directions(blocked, centre, wall, pts, q, cand)
+        idx = _best_of_both_directions(blocked, centre, wall, field, pts, q, cand)
 
     # Kept grid steps that dip below target: try a sideways detour point.
     way = [pts[idx[0]]]

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from planner.clearance import centre_clearance_m, segment_clearance_m
+from planner.clearance import centre_clearance_m, point_clearance_m, segment_clearance_m
 from planner.grid import DroneSpec, OccupancyGrid
 from planner.jps import jps_search
 from planner.reduction import reduce_path, reduce_waypoints
@@ -72,6 +72,29 @@ def _check_guarantees(inf, cells, red):
         elif k not in red.segments_below_radius:
             assert exact >= r - TOL * res
     assert red.min_clearance_m == pytest.approx(red.segment_clearance_m.min())
+    # Pointwise: a chord keeps, in every cell it crosses, that cell's requirement (its own
+    # clearance for the path's own band cells) up to the 1-Lipschitz slack of one
+    # half-diagonal (what a grid step between safe centres keeps).
+    if inf.mode != "none":
+        rng = np.random.default_rng(0)
+        target = np.array(inf.required_m, dtype=float)
+        own = (cells[:, 1], cells[:, 0])
+        target[own] = np.minimum(target[own], inf.clearance_m[own])
+        target = np.maximum(target, r)
+        h, w = inf.grid.shape
+        for k in range(len(red.waypoints) - 1):
+            if k in red.segments_below_target or idx[k] < 0 or idx[k + 1] < 0:
+                continue
+            if idx[k + 1] == idx[k] + 1:
+                continue  # a kept grid step: audited separately
+            t = rng.uniform(0, 1, 64)
+            a, b = red.waypoints[k], red.waypoints[k + 1]
+            p = a[None, :] + t[:, None] * (b - a)[None, :]
+            cx = np.clip(np.floor(p[:, 0] + 0.5).astype(int), 0, w - 1)
+            cy = np.clip(np.floor(p[:, 1] + 0.5).astype(int), 0, h - 1)
+            got = point_clearance_m(inf.grid, p, inf.edge)
+            need = target[cy, cx] - math.sqrt(0.5) * res
+            assert np.all(got >= need - TOL * res)
     if red.repaired == 0:
         assert red.length_m <= red.grid_length_m + 1e-9
 
@@ -147,6 +170,32 @@ def test_shortcut_keeps_the_margin_around_a_pillar():
     _check_guarantees(inf, found.cells, red)
     assert red.min_clearance_m >= 2.5 - 1e-9
     assert len(red.waypoints) <= 4  # around one side of the pillar
+    assert red.length_m < red.grid_length_m
+
+
+def test_chord_into_a_passage_keeps_the_full_margin_in_open_space():
+    # A pillar in open space (target D = 2.5) and, past it, a 3-cell corridor whose centre
+    # line is opened at its bottleneck 1.5 (what mode local does). A chord from before the
+    # pillar into the corridor replaces cells down to 1.5, but must not swing past the pillar
+    # that close: in the open cells it crosses it keeps 2.5 minus at most half a diagonal.
+    h, w = 15, 30
+    blocked = np.zeros((h, w), dtype=bool)
+    blocked[5:8, 10:13] = True  # pillar
+    blocked[:6, 20:] = True  # corridor walls: rows 6..8 free from x = 20 on
+    blocked[9:, 20:] = True
+    drone = DroneSpec(radius_m=1.0, safety_margin_m=1.5)
+    required = np.full((h, w), 2.5)
+    required[7, 18:] = 1.5
+    inf = _inflated(blocked, drone, required, "local")
+    found = jps_search(inf.traversable, (3, 7), (27, 7))
+    assert found is not None
+    red = reduce_path(inf, found.cells, found.jump_points)
+    _check_guarantees(inf, found.cells, red)
+    pillar = OccupancyGrid(blocked=np.pad(blocked[5:8, 10:13], ((5, 7), (10, 17))))
+    seg = [
+        segment_clearance_m(pillar, a, b) for a, b in zip(red.waypoints, red.waypoints[1:])
+    ]
+    assert min(seg) >= 2.5 - math.sqrt(0.5) - 1e-9
     assert red.length_m < red.grid_length_m
 
 
