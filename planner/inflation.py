@@ -27,7 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from planner._graph import descending_order, merge_tree_open
+from planner._graph import (
+    boundary_edges,
+    descending_order,
+    merge_tree_open,
+    nearest_labels,
+    requirement_field,
+)
 from planner.clearance import _adopt_field
 from planner.distance import EDGES, ClearanceField, clearance_field
 from planner.grid import DroneSpec, OccupancyGrid
@@ -200,7 +206,7 @@ def inflate(
 
 def _nearest_label(field: ClearanceField, labels: np.ndarray, n: int) -> np.ndarray:
     """Label of each cell's nearest obstacle: 1..n, n + 1 for the outside wall, 0 for none."""
-    return _nearest_label_at(field, labels, n, None).reshape(labels.shape)
+    return nearest_labels(field.nearest_x, field.nearest_y, labels, n)
 
 
 def _nearest_label_at(field, labels, n, idx):
@@ -265,21 +271,7 @@ def _passage_pairs(clearance, near, free, count):
     shared boundary (its narrowest point). Where this misjudges a passage (a boundary in
     several pieces), the connectivity check and repair in `_obstacle_mode` correct it.
     """
-    codes = []
-    values = []
-    for a_sl, b_sl in (
-        ((slice(None), slice(None, -1)), (slice(None), slice(1, None))),
-        ((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
-    ):
-        la = near[a_sl]
-        lb = near[b_sl]
-        edge = free[a_sl] & free[b_sl] & (la != lb) & (la > 0) & (lb > 0)
-        i = np.minimum(la[edge], lb[edge]).astype(np.int64)
-        j = np.maximum(la[edge], lb[edge]).astype(np.int64)
-        codes.append(i * count + j)
-        values.append(np.maximum(clearance[a_sl][edge], clearance[b_sl][edge]))
-    code = np.concatenate(codes)
-    value = np.concatenate(values)
+    code, value = boundary_edges(near, clearance, free, count)
     if code.size == 0:
         empty = np.empty(0, dtype=np.int64)
         return empty, empty, np.empty(0)
@@ -312,7 +304,7 @@ def _obstacle_mode(field, labels, n, free, body_fits, drone):
 
     def requirement():
         # max(., r): k_min * D can round a hair below r.
-        return np.maximum(k[near] * d, r)
+        return requirement_field(near, k, d, r)
 
     required = requirement()
     # Verify against k = r/D and repair: the merge tree without loop opening opens cells
