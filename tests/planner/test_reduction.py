@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from types import SimpleNamespace
 
@@ -192,9 +193,7 @@ def test_chord_into_a_passage_keeps_the_full_margin_in_open_space():
     red = reduce_path(inf, found.cells, found.jump_points)
     _check_guarantees(inf, found.cells, red)
     pillar = OccupancyGrid(blocked=np.pad(blocked[5:8, 10:13], ((5, 7), (10, 17))))
-    seg = [
-        segment_clearance_m(pillar, a, b) for a, b in zip(red.waypoints, red.waypoints[1:])
-    ]
+    seg = [segment_clearance_m(pillar, a, b) for a, b in itertools.pairwise(red.waypoints)]
     assert min(seg) >= 2.5 - math.sqrt(0.5) - 1e-9
     assert red.length_m < red.grid_length_m
 
