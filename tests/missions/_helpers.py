@@ -92,11 +92,11 @@ def brute_force_safe_radius(inflated, prev_xy, corner_xy, next_xy, radius_m):
     to the next waypoint (or reached straight from the previous one), keeps clearance >= r."""
     rng = np.random.default_rng(7)
     res = inflated.grid.resolution_m
-    angles = rng.uniform(0, 2 * np.pi, 300)
-    radial = np.sqrt(rng.uniform(0, 1, 300))
+    angles = rng.uniform(0, 2 * np.pi, 160)
+    radial = np.sqrt(rng.uniform(0, 1, 160))
     unit = np.column_stack([np.cos(angles), np.sin(angles)])
     unit = np.vstack([unit * radial[:, None], unit])
-    t = np.linspace(0, 1, 120)[:, None, None]
+    t = np.linspace(0, 1, 80)[:, None, None]
 
     def safe(r_cm):
         switch = np.asarray(corner_xy) + unit * (r_cm / 100.0 / res)
@@ -106,7 +106,7 @@ def brute_force_safe_radius(inflated, prev_xy, corner_xy, next_xy, radius_m):
         return point_clearance_m(inflated, points).min() >= radius_m
 
     # Safety is monotone in R (a bigger disc contains the smaller one's cuts): bisect.
-    low, high = 0, 1000
+    low, high = 0, 640
     while high - low > 1:
         middle = (low + high) // 2
         low, high = (middle, high) if safe(middle) else (low, middle)

@@ -6,17 +6,21 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 from pymavlink import mavwp
 
 import planner
 from missions import (
     Command,
     FlightSettings,
+    GeoReference,
     build_mission,
     plan_legs,
     read_mission,
     write_mission,
 )
+from planner import DroneSpec, OccupancyGrid
 
 from ._helpers import MOVINGAI_GOAL, MOVINGAI_START, brute_force_safe_radius, movingai_world
 
@@ -98,3 +102,44 @@ def test_plan_legs_reports_the_failing_leg(world):
     blocked_cell = tuple(int(v) for v in np.argwhere(inflated.grid.blocked)[0][::-1])
     with pytest.raises(planner.PlannerError):
         plan_legs(inflated, MOVINGAI_START, [MOVINGAI_GOAL, blocked_cell])
+
+
+@st.composite
+def _worlds(draw):
+    size = 16
+    blocked = np.zeros((size, size), dtype=bool)
+    for _ in range(draw(st.integers(2, 6))):
+        x, y = draw(st.integers(3, size - 5)), draw(st.integers(0, size - 2))
+        w, h = draw(st.integers(1, 5)), draw(st.integers(1, 5))
+        blocked[y : y + h, x : x + w] = True
+    resolution = draw(st.sampled_from([0.5, 1.0]))
+    drone = DroneSpec(radius_m=draw(st.floats(0.1, 0.6)), safety_margin_m=0.2)
+    # Start on the west side, goal on the east: routes then turn around the obstacles.
+    free = np.argwhere(~blocked)
+    west, east = free[free[:, 1] <= 3], free[free[:, 1] >= size - 4]
+    assume(len(west) and len(east))
+    start = tuple(int(v) for v in west[draw(st.integers(0, len(west) - 1))][::-1])
+    goal = tuple(int(v) for v in east[draw(st.integers(0, len(east) - 1))][::-1])
+    return blocked, resolution, drone, start, goal, draw(st.sampled_from(["local", "uniform"]))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(world=_worlds())
+def test_acceptance_radii_are_safe_on_random_maps(world):
+    blocked, resolution, drone, start, goal, mode = world
+    inflated = planner.inflate(OccupancyGrid(blocked=blocked, resolution_m=resolution), drone, mode)
+    try:
+        path = planner.plan_path(inflated, start, goal)
+    except planner.PlannerError:
+        assume(False)
+    georef = GeoReference.for_grid(inflated, origin_lat_deg=10.0, origin_lon_deg=20.0)
+    settings_ = FlightSettings(cruise_alt_m=5, cruise_speed_m_s=2, fence="none")
+    mission = build_mission(path, inflated, georef, drone, settings_)
+    radii = [i.param2 for i in mission.items if i.command == Command.NAV_WAYPOINT]
+    wp = path.waypoints
+    for k in range(1, len(wp) - 1):
+        safe = brute_force_safe_radius(inflated, wp[k - 1], wp[k], wp[k + 1], drone.radius_m)
+        if radii[k - 1] > safe + 1e-6:
+            # Only allowed when the floor forced it, and then the user is told.
+            assert radii[k - 1] == pytest.approx(settings_.min_acceptance_radius_m)
+            assert any(n.startswith(f"WARNING waypoint seq {k + 1} ") for n in mission.notes)
