@@ -161,6 +161,11 @@ def test_plan_flags_without_scenario_must_name_what_is_missing(capsys, tmp_path)
     assert code == 2 and "--start" in err and "--drone-radius" in err
 
 
+def test_out_of_range_origin_exits_2_naming_the_key(capsys, room, tmp_path):
+    code, _, err = run(capsys, "plan", str(room), "--origin", "95,10", "--out", str(tmp_path))
+    assert code == 2 and "georef.origin_lat_deg" in err and "<= 90" in err
+
+
 def test_missing_scenario_file_exits_2(capsys, tmp_path):
     code, _, err = run(capsys, "plan", str(tmp_path / "absent.yaml"))
     assert code == 2 and "absent" in err

@@ -89,6 +89,21 @@ def test_demo_through_a_lossy_link_still_verifies(capsys, tmp_path):
     assert report["flight"]["clearance_ok"]
 
 
+def test_demo_with_a_signing_key_signs_both_ends(capsys, tmp_path):
+    (tmp_path / "room.map").write_text("type octile\nheight 8\nwidth 12\nmap\n" + ROOM)
+    (tmp_path / "key.hex").write_text("c3" * 32 + "\n")
+    (tmp_path / "signed.yaml").write_text(
+        "map: room.map\ndrone: {radius_m: 0.3, safety_margin_m: 0.2, altitude_m: 4}\n"
+        "start: [0, 0]\ngoals: [[11, 0]]\nfirmware: ardupilot\n"
+        "link: {signing_key: key.hex, profile: ardupilot}\n"
+    )
+    code, out, err = run(capsys, "demo", str(tmp_path / "signed.yaml"), "--out",
+                         str(tmp_path / "o"), "--json")
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["upload"]["verified"] and report["flight"]["clearance_ok"]
+
+
 def test_demo_fails_loudly_when_the_flight_comes_too_close(capsys, tmp_path):
     # RTL flies straight home, right through the block at (2..3, 2..3).
     (tmp_path / "room.map").write_text("type octile\nheight 8\nwidth 12\nmap\n" + ROOM)
