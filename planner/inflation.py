@@ -16,7 +16,28 @@ centre's clearance is >= required_m[y, x] = k * D, and - except for ``none`` - >
 Guarantees (tested): for ``obstacle`` and ``local``, the traversable cells of every
 4-connected component of {clearance >= r} are non-empty and 4-connected (so no route the
 drone physically fits is lost); no mode but ``none`` has a traversable cell with
-clearance < r.
+clearance < r. (4-connectivity is exactly the connectivity of the 8-move,
+no-corner-cutting graph JPS searches.)
+
+How ``obstacle`` works: obstacles are the 8-connected blocked components. Each free cell
+belongs to its nearest obstacle (from the exact transform's nearest-square indices). Where
+two obstacles' regions touch, the passage between them is their shared boundary; its
+narrowest point is h_ij. If h_ij >= r the passage is physically open and both k_i and
+k_j are capped at h_ij / D (vectorised over all boundary edges: no loop over obstacle
+pairs). Then a connectivity check against k = r/D (the merge tree below, run without
+opening anything) finds every component of {clearance >= r} whose traversable cells are
+split or empty, and the obstacles nearest to the cells of the widest reconnecting paths
+get their k lowered to that path's bottleneck; repeated until the check passes.
+
+How ``local`` works: a watershed / merge tree on the clearance field, one compiled pass.
+The core (clearance >= D) is traversable. The remaining cells with clearance >= r are
+added in descending clearance order (a counting sort on the exact integer keys); a cell
+that joins two regions both holding traversable cells is the saddle of the widest passage
+between them, and it plus the tree paths from it uphill to the traversable cells on both
+sides are opened - the passage's centre line, held to the saddle's clearance. A cell that
+closes a loop around an obstacle (a gap beside a pillar) is opened the same way, so routes
+do not detour. A component with no core opens its single clearest cell, so every
+component stays plannable. Nothing else is lowered: one doorway keeps its wall's margin.
 """
 
 from __future__ import annotations
@@ -132,6 +153,8 @@ def inflate(
 
     Raises
     ------
+    TypeError
+        `grid` is not an OccupancyGrid or `drone` not a DroneSpec.
     ValueError
         Unknown `mode` or `edge`.
 
@@ -144,6 +167,10 @@ def inflate(
     >>> bool(g.traversable[2, 4]), bool(g.traversable[0, 1])  # the doorway stays open
     (True, True)
     """
+    if not isinstance(grid, OccupancyGrid):
+        raise TypeError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+    if not isinstance(drone, DroneSpec):
+        raise TypeError(f"drone must be a DroneSpec, got {type(drone).__name__}")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if edge not in EDGES:

@@ -283,3 +283,11 @@ def test_movingai_maps_keep_connectivity(movingai_dir, name):
         g = inflate(grid, drone, mode=mode)
         assert_connectivity_kept(g)
         assert_threshold_semantics(g)
+
+
+def test_inflate_rejects_wrong_types():
+    grid = OccupancyGrid(blocked=np.zeros((2, 2), dtype=bool))
+    with pytest.raises(TypeError):
+        inflate(np.zeros((2, 2), dtype=bool), DroneSpec(radius_m=0.1))
+    with pytest.raises(TypeError):
+        inflate(grid, 0.5)
