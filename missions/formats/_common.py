@@ -107,8 +107,15 @@ def write_atomic(path: str | os.PathLike, text: str) -> None:
         raise MissionFileError(
             f"cannot create a file in {str(parent)!r}: {exc.strerror or exc}", path=str(target)
         ) from exc
+    # mkstemp creates the file 0600; keep the mode of the file being replaced, or give a
+    # new one the usual 0644, so replacing a mission does not silently hide it.
+    try:
+        mode = target.stat().st_mode & 0o777
+    except OSError:
+        mode = 0o644
     try:
         with os.fdopen(fd, "wb") as handle:
+            os.fchmod(handle.fileno(), mode)
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())

@@ -208,4 +208,12 @@ def loads(data: bytes | str, *, source: str | None = None, firmware: str = "ardu
         )
     home = _home_of(rows[0])
     mission = Mission(items=tuple(rows), firmware="ardupilot", planned_home=home)
-    return mission.for_firmware(firmware)
+    mission = mission.for_firmware(firmware)
+    if mission.real_items and not any(item.current for item in mission.items):
+        # Mission Planner flags only its home row current; read as PX4 that row is gone,
+        # and MAVSDK / PX4 want exactly one current item: the first real one, as QGC does.
+        index = 1 if mission.firmware == "ardupilot" else 0
+        items = list(mission.items)
+        items[index] = MissionItem(**{**items[index].as_dict(), "current": 1})
+        mission = Mission(items=tuple(items), firmware=mission.firmware, planned_home=home)
+    return mission

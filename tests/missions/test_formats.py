@@ -434,3 +434,29 @@ def test_write_mission_says_what_the_format_cannot_keep(tmp_path):
     lost = write_mission(mission, tmp_path / "a.plan")
     assert lost == (f"{len(mission.notes)} builder notes",)
     assert write_mission(replace(mission, notes=()), tmp_path / "b.plan") == ()
+
+
+def test_mission_planner_file_read_as_px4_gets_one_current_item():
+    # Mission Planner flags its home row current; read as PX4 that row becomes the home.
+    text = (
+        "QGC WPL 110\n"
+        "0\t1\t0\t16\t0\t0\t0\t0\t47.3977420\t8.5455940\t488.000000\t1\n"
+        "1\t0\t3\t22\t0.000000\t0.000000\t0.000000\t0.000000\t47.3977420\t8.5455940\t10\t1\n"
+        "2\t0\t3\t16\t0.000000\t1.000000\t0.000000\t0.000000\t47.3979000\t8.5456000\t10\t1\n"
+    )
+    px4 = loads_mission(text, ".waypoints", firmware="px4")
+    assert [i.current for i in px4.items] == [1, 0]
+    assert px4.planned_home.alt_amsl_m == 488.0
+    ardupilot = loads_mission(text, ".waypoints")
+    assert [i.current for i in ardupilot.items] == [1, 0, 0]
+
+
+def test_replacing_a_file_keeps_its_permissions(tmp_path):
+    target = tmp_path / "route.geojson"
+    target.write_text("old")
+    target.chmod(0o640)
+    write_mission(built(), target)
+    assert target.stat().st_mode & 0o777 == 0o640
+    fresh = tmp_path / "new.geojson"
+    write_mission(built(), fresh)
+    assert fresh.stat().st_mode & 0o777 == 0o644
