@@ -124,3 +124,33 @@ def test_mission_uploaded_by_mavsdk_downloads_in_our_bridge(vehicle, mission_raw
         assert list(result.items) == items
     else:
         assert list(result.mission.real_items) == [ardupilot_view(i) for i in items[1:]]
+
+
+def test_mavsdk_backend_uploads_and_verifies_a_plan(vehicle):
+    from mavlink_bridge.mavsdk_backend import MavsdkMissionClient
+
+    fence = tuple(fence_polygon(4))
+    items = tuple(replace(i, current=0) for i in waypoints(15))
+    plan = Mission(items=items, fence=fence, firmware="px4", planned_home=HOME)
+    with MavsdkMissionClient(vehicle.address) as client:
+        result = client.upload(plan, firmware=vehicle.profile)
+        assert result.verified and len(result.comparisons) == 2
+        assert all(not c.mismatches for c in result.comparisons)
+        assert client.download(1) == tuple(vehicle.stored(1))
+    stored = vehicle.stored(0)
+    assert len(stored) == len(plan.for_firmware(vehicle.profile).items)
+    assert [i.x for i in stored[-len(items) :]] == [i.x for i in items]
+
+
+def test_mavsdk_backend_reports_no_autopilot_as_link_error():
+    import socket
+
+    from mavlink_bridge.errors import LinkError
+    from mavlink_bridge.mavsdk_backend import MavsdkMissionClient, mavsdk_url
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as quiet:
+        quiet.bind(("127.0.0.1", 0))  # a port where nobody answers
+        with pytest.raises(LinkError):
+            MavsdkMissionClient(f"udpout:127.0.0.1:{quiet.getsockname()[1]}",
+                                discovery_timeout_s=0.5)
+    assert mavsdk_url("tcp:127.0.0.1:5760") == "tcpout://127.0.0.1:5760"
