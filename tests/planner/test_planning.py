@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import networkx as nx
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -29,6 +30,22 @@ from planner.planning import _engine
 MAPS = Path(__file__).parent.parent / "data" / "maps"
 FOUR = ndimage.generate_binary_structure(2, 1)
 DRONE = DroneSpec(radius_m=1.0, safety_margin_m=1.5)  # D = 2.5
+
+
+def octile_graph(usable: np.ndarray) -> nx.Graph:
+    """8-moves between usable cells, diagonals only with both straight cells usable."""
+    graph = nx.Graph()
+    h, w = usable.shape
+    for y, x in np.argwhere(usable):
+        graph.add_node((x, y))
+        for dx, dy in ((1, 0), (0, 1), (1, 1), (-1, 1)):
+            nx_, ny_ = x + dx, y + dy
+            if not (0 <= nx_ < w and 0 <= ny_ < h) or not usable[ny_, nx_]:
+                continue
+            if dx and dy and not (usable[y, nx_] and usable[ny_, x]):
+                continue
+            graph.add_edge((x, y), (nx_, ny_), weight=math.sqrt(2) if dx and dy else 1.0)
+    return graph
 
 
 def assert_legal(path: GridPath, inflated, start, goal) -> None:
@@ -262,6 +279,14 @@ def test_random_queries_give_legal_paths_or_the_right_cause(blocked, mode, radiu
         return
     assert connected
     assert_legal(path, inflated, start, goal)
+    if path.start_in_band and mode != "uniform" and start != goal:
+        # The lead-in is a shortest way out of the band (brute force: networkx Dijkstra).
+        dist = nx.single_source_dijkstra_path_length(octile_graph(usable), start)
+        best = min(v for (x, y), v in dist.items() if inflated.traversable[y, x])
+        cells = np.asarray(path.cells)
+        first = int(np.flatnonzero(inflated.traversable[cells[:, 1], cells[:, 0]])[0])
+        steps = np.abs(np.diff(cells[: first + 1], axis=0)).sum(axis=1)
+        assert np.where(steps == 2, math.sqrt(2), 1.0).sum() == pytest.approx(best)
 
 
 # -- real maps --------------------------------------------------------------------------------
