@@ -27,12 +27,14 @@ import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import jsonschema
 import yaml
 
 from missions.errors import ScenarioError
+
+if TYPE_CHECKING:
+    import jsonschema
 
 __all__ = [
     "DEFAULT_SCENARIO",
@@ -194,6 +196,11 @@ def _as_document(s: Scenario) -> dict:
 
 
 @lru_cache(maxsize=1)
+def _validator(jsonschema):
+    return jsonschema.Draft202012Validator(scenario_schema())
+
+
+@lru_cache(maxsize=1)
 def scenario_schema() -> dict:
     """The JSON schema (draft 2020-12) scenario files are validated against."""
     return json.loads(_SCHEMA_FILE.read_text(encoding="utf-8"))
@@ -298,7 +305,11 @@ def _describe(error: jsonschema.ValidationError) -> tuple[tuple, str]:
 
 
 def _validate(document: Any, *, lines: dict[tuple, int], source: Path | str | None) -> None:
-    validator = jsonschema.Draft202012Validator(scenario_schema())
+    # Imported here: jsonschema costs a noticeable share of `import missions`, and only
+    # scenario files need it.
+    import jsonschema
+
+    validator = _validator(jsonschema)
     errors = list(validator.iter_errors(document))
     if not errors:
         return
