@@ -2,17 +2,18 @@
 exclusion polygons around large obstacles.
 
 Exclusion polygon of an obstacle (8-connected blocked component of at least
-`min_obstacle_cells` cells): the convex hull of its cell squares grown by the drone radius.
-The growth uses a circumscribed octagon around each corner, so the polygon contains the true
-Minkowski sum (square cells + disc of radius r): a vehicle whose centre stays outside it has
-its body clear of the obstacle. Convex hulls of concave obstacles (an L-shaped wall, a ring
-of buildings) cover free space, possibly the route itself: a polygon that the planned route
-enters, or that contains the start, is dropped and the drop is reported, never uploaded.
+`min_obstacle_cells` cells): the convex hull of its cell squares grown by the drone radius r
+with mitred corners (each edge pushed out by r). The mitred polygon contains the true
+Minkowski sum (cells + disc of radius r), so a vehicle whose centre stays outside it has its
+body clear of the obstacle, and it has no more vertices than the hull. Convex hulls of
+concave obstacles (an L-shaped wall, a ring of buildings) cover free space, possibly the
+route itself: a polygon that the planned route enters or touches is dropped and the drop is
+reported, never uploaded. Autopilots store few fence vertices, so the polygons are also
+capped in number and in total vertices, largest obstacles first.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -28,10 +29,8 @@ from missions.model import deg_to_e7
 
 __all__ = ["Geofence", "build_geofence", "polygon_items"]
 
-# Eight directions; scaling by 1 / cos(pi / 8) makes the octagon circumscribe the circle.
-_OCTAGON = np.stack(
-    [np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], axis=1
-) / math.cos(math.pi / 8)
+# A route sample closer than this (cells) to an exclusion polygon counts as touching it.
+_TOUCH_CELLS = 1e-3
 _SQUARE_CORNERS = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
 
 
@@ -105,6 +104,7 @@ def build_geofence(
     obstacle_labels: np.ndarray | None = None,
     min_obstacle_cells: int = 16,
     max_exclusions: int = 8,
+    max_fence_vertices: int = 64,
     route_xy: Sequence[np.ndarray] = (),
 ) -> Geofence:
     """Inclusion polygon at the map boundary, plus exclusion polygons if asked.
@@ -123,8 +123,10 @@ def build_geofence(
     min_obstacle_cells : int
         Smallest obstacle (in cells) that gets an exclusion polygon.
     max_exclusions : int
-        At most this many exclusion polygons, largest obstacles first (autopilots store few
-        fence vertices: ArduPilot's FENCE_TOTAL, PX4's dataman slots).
+        At most this many exclusion polygons, largest obstacles first.
+    max_fence_vertices : int
+        At most this many fence vertices in all (the inclusion polygon's 4 included):
+        autopilots store few (ArduPilot's fence storage, PX4's dataman slots).
     route_xy : sequence of ndarray (K, 2)
         The planned polylines in fractional cell coordinates: polygons they enter are dropped.
     """
@@ -145,6 +147,7 @@ def build_geofence(
             obstacle_labels,
             min_obstacle_cells,
             max_exclusions,
+            max_fence_vertices - len(corners),
             route_xy,
             notes,
         )
@@ -160,7 +163,7 @@ def build_geofence(
 
 
 def _exclusions(
-    blocked, georef, radius_m, labels, min_cells, max_count, route_xy, notes
+    blocked, georef, radius_m, labels, min_cells, max_count, max_vertices, route_xy, notes
 ) -> list[tuple[np.ndarray, bool]]:
     labelled, count = _components(blocked, labels)
     if count == 0:
@@ -169,19 +172,18 @@ def _exclusions(
     sizes[0] = 0
     candidates = np.flatnonzero(sizes >= min_cells)
     candidates = candidates[np.argsort(-sizes[candidates], kind="stable")]
-    if len(candidates) > max_count:
-        notes.append(
-            f"geofence: {len(candidates)} obstacles of >= {min_cells} cells; exclusion "
-            f"polygons kept for the {max_count} largest"
-        )
-        candidates = candidates[:max_count]
     route = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in route_xy if len(r)]
     route_samples = _route_samples(route)
     grow_cells = radius_m / georef.resolution_m
     ys, xs = np.nonzero(np.isin(labelled, candidates))
     owner = labelled[ys, xs]
     kept: list[tuple[np.ndarray, bool]] = []
+    vertices = 0
+    over_budget = []
     for label in candidates.tolist():
+        if len(kept) >= max_count:
+            over_budget.append(label)
+            continue
         mask = owner == label
         cells = np.column_stack([xs[mask], ys[mask]]).astype(np.float64)
         # Only each row's leftmost and rightmost cell can be on the hull: cuts the points
@@ -191,19 +193,53 @@ def _exclusions(
         hull = _hull(corners)
         if hull is None:
             continue
-        if grow_cells > 0:
-            grown = (hull[:, None, :] + grow_cells * _OCTAGON[None, :, :]).reshape(-1, 2)
-            hull = _hull(grown)
-            if hull is None:
-                continue
-        if len(route_samples) and _MplPath(hull).contains_points(route_samples).any():
+        hull = _mitred_offset(hull, grow_cells)
+        if _touches(hull, route_samples):
             notes.append(
                 f"geofence: exclusion around obstacle {label} ({int(sizes[label])} cells) "
-                "dropped: its convex hull covers part of the planned route"
+                "dropped: its convex hull covers or touches the planned route"
             )
             continue
+        if vertices + len(hull) > max_vertices:
+            over_budget.append(label)
+            continue
         kept.append((hull, False))
+        vertices += len(hull)
+    if over_budget:
+        notes.append(
+            f"geofence: {len(over_budget)} more obstacles of >= {min_cells} cells got no "
+            f"exclusion polygon (limits: {max_count} polygons, {max_vertices} exclusion "
+            "vertices)"
+        )
     return kept
+
+
+def _mitred_offset(hull: np.ndarray, distance: float) -> np.ndarray:
+    """A counter-clockwise convex polygon with every edge pushed out by `distance`."""
+    if distance <= 0:
+        return hull
+    edges = np.roll(hull, -1, axis=0) - hull
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / np.hypot(*edges.T)[:, None]
+    before = np.roll(normals, 1, axis=0)  # normal of the edge ending at each vertex
+    # Intersection of the two pushed-out edge lines through each vertex.
+    return hull + distance * (before + normals) / (1.0 + np.sum(before * normals, axis=1))[:, None]
+
+
+def _touches(polygon: np.ndarray, points: np.ndarray) -> bool:
+    if len(points) == 0:
+        return False
+    if _MplPath(polygon).contains_points(points).any():
+        return True
+    a = polygon
+    b = np.roll(polygon, -1, axis=0)
+    ab = b - a
+    t = np.clip(
+        np.einsum("pkd,kd->pk", points[:, None, :] - a[None], ab) / np.sum(ab * ab, axis=1),
+        0.0,
+        1.0,
+    )
+    nearest = a[None] + t[..., None] * ab[None]
+    return bool((np.hypot(*(points[:, None, :] - nearest).transpose(2, 0, 1)) < _TOUCH_CELLS).any())
 
 
 def _row_extremes(cells: np.ndarray) -> np.ndarray:

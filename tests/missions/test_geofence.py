@@ -60,7 +60,33 @@ def test_small_obstacles_get_no_exclusion_and_the_count_is_capped():
     georef = _georef(60)
     fence = build_geofence(blocked, georef, radius_m=0.2, exclusions=True, max_exclusions=4)
     assert len(fence.polygons_xy) == 1 + 4
-    assert any("kept for the 4 largest" in n for n in fence.notes)
+    assert any("2 more obstacles" in n and "4 polygons" in n for n in fence.notes)
+
+
+def test_fence_vertices_are_capped_in_total():
+    blocked = np.zeros((60, 60), dtype=bool)
+    for k in range(6):
+        blocked[5 + 9 * k : 10 + 9 * k, 5:10] = True
+    fence = build_geofence(
+        blocked, _georef(60), radius_m=0.2, exclusions=True, max_fence_vertices=4 + 10
+    )
+    # A grown 5 x 5 block has 4 mitred corners: two fit in 10 exclusion vertices.
+    assert len(fence.items) == 4 + 8
+    assert any("10 exclusion vertices" in n for n in fence.notes)
+
+
+def test_mitred_exclusion_of_a_square_is_the_square_grown_by_r():
+    blocked = np.zeros((20, 20), dtype=bool)
+    blocked[5:10, 5:10] = True  # cells 5..9: the square [4.5, 9.5]^2
+    fence = build_geofence(blocked, _georef(20, resolution=0.5), radius_m=0.25, exclusions=True)
+    square = fence.polygons_xy[1]
+    # 0.25 m is half a cell at 0.5 m/cell.
+    assert sorted(map(tuple, np.round(square, 9))) == [
+        (4.0, 4.0),
+        (4.0, 10.0),
+        (10.0, 4.0),
+        (10.0, 10.0),
+    ]
 
 
 def test_exclusion_over_the_route_is_dropped_and_reported():
@@ -71,7 +97,7 @@ def test_exclusion_over_the_route_is_dropped_and_reported():
     route = np.array([[20.0, 20.0], [10.0, 10.0]])  # inside the L's hull
     fence = build_geofence(blocked, georef, radius_m=0.3, exclusions=True, route_xy=[route])
     assert len(fence.polygons_xy) == 1
-    assert any("covers part of the planned route" in n for n in fence.notes)
+    assert any("covers or touches the planned route" in n for n in fence.notes)
 
 
 def test_height_mismatch_is_rejected():
