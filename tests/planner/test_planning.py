@@ -339,3 +339,19 @@ def test_local_median_route_clearance_not_below_obstacle(movingai_dir, name, eve
     assert len(got["local"]) >= 10
     assert np.median(got["local"]) >= np.median(got["obstacle"])
     assert np.median(flown["local"]) >= np.median(flown["obstacle"])
+
+
+def test_figure5_uniform_has_no_route_obstacle_and_local_do():
+    grid = load_map(MAPS / "figure5.map")
+    drone = DroneSpec(radius_m=0.4, safety_margin_m=0.6)
+    start, goal = (0, 9), (3, 0)  # the paper's bottom-left to top channel
+    with pytest.raises(NoPathError) as info:
+        plan_path(inflate(grid, drone, mode="uniform"), start, goal)
+    assert info.value.cause == "safety_margin"
+    assert info.value.narrowest_passage_m < 2 * drone.inflation_m
+    assert info.value.narrowest_passage_m >= drone.diameter_m
+    for mode in ("obstacle", "local"):
+        inflated = inflate(grid, drone, mode=mode)
+        path = plan_path(inflated, start, goal)
+        assert_legal(path, inflated, start, goal)
+        assert path.min_clearance_m >= drone.radius_m - 1e-9
