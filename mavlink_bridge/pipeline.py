@@ -542,7 +542,7 @@ class ModeComparison:
                 f"waypoints, min clearance {self.min_clearance_m:.3f} m"
             )
         text = f"{self.mode:>8}: NO ROUTE ({self.cause}) - {self.message}"
-        if self.narrowest_passage_m is not None:
+        if self.narrowest_passage_m is not None and "narrowest passage" not in (self.message or ""):
             text += (
                 f" [narrowest passage {self.narrowest_passage_m:.2f} m vs 2D = "
                 f"{2 * self.inflation_m:.2f} m]"
