@@ -120,7 +120,10 @@ def plan_path(
         which, its clearance and the clearance needed.
     NoPathError
         No route; ``cause`` is ``"disconnected"``, ``"drone_too_wide"`` or
-        ``"safety_margin"`` (see `planner.errors.NoPathError`).
+        ``"safety_margin"`` (see `planner.errors.NoPathError`). ``narrowest_passage_m`` is
+        twice the bottleneck clearance of the widest route for a point robot, measured at
+        cell centres: the width the grid can use, which for an opening an even number of
+        cells wide reads one cell less than the physical gap.
 
     Examples
     --------
@@ -365,7 +368,8 @@ def _diagnose(inflated: InflatedGrid, start, goal) -> NoPathError:
     if fits[s] != fits[g]:
         return NoPathError(
             f"no route from {start} to {goal} for a drone {drone.diameter_m:.3f} m wide: the "
-            f"narrowest passage on the widest route is {width:.3f} m",
+            f"narrowest passage on the widest route is {width:.3f} m (between cell centres, "
+            f"{inflated.resolution_m:g} m grid)",
             start=start, goal=goal, cause="drone_too_wide",
             narrowest_passage_m=width, drone_diameter_m=drone.diameter_m,
         )
