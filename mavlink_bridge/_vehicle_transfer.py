@@ -224,6 +224,9 @@ class Px4MissionServer:
     capacity : mapping
         Maximum item count per mission type.
     timings : VehicleTimings
+    readback : callable, optional
+        Maps a received item to what PX4 stores (`_vehicle_storage.px4_firmware_readback`);
+        default: stored exactly as received.
     """
 
     def __init__(
@@ -236,7 +239,9 @@ class Px4MissionServer:
         component_id: int,
         capacity: Mapping[int, int],
         timings: VehicleTimings = PX4_TIMINGS,
+        readback: Callable[[MissionItem], MissionItem] | None = None,
     ) -> None:
+        self._readback = readback  # None: store exactly what arrived
         self._store = store
         self._send = send
         self._text = statustext
@@ -416,7 +421,8 @@ class Px4MissionServer:
             return
         if item.current:
             self._transfer_current = item.seq
-        self._buffer.append(replace(item, current=0))
+        stored = self._readback(item) if self._readback is not None else item
+        self._buffer.append(replace(stored, current=0))
         self._seq += 1
         if self._seq < self._count:
             self._request(now)
@@ -476,7 +482,10 @@ class Px4MissionServer:
             return
         items = self._store.stored(self._type)
         if message.seq < len(items):
-            self._send(item_to_wire(items[message.seq], as_int=self._int_mode, target=src))
+            item = items[message.seq]
+            if not self._int_mode and self._readback is not None and item.frame in (5, 6):
+                item = replace(item, frame=item.frame - 5)  # float mode: frames 0 / 3
+            self._send(item_to_wire(item, as_int=self._int_mode, target=src))
         else:
             self._idle()
             self._ack(self._partner, ERROR)
@@ -621,6 +630,9 @@ class ArduPilotMissionServer:
     ready_at_s : float
         Before this time (the vehicle clock) mission storage is "initialising": MISSION_COUNT
         gets NO_SPACE and "Only 0 items are supported", as a real ArduPilot does after boot.
+    mission_readback : callable, optional
+        Maps a received mission item to what ArduPilot stores; default `ardupilot_readback`
+        (the documented changes), stricter: `_vehicle_storage.ardupilot_firmware_readback`.
     """
 
     def __init__(
@@ -635,7 +647,9 @@ class ArduPilotMissionServer:
         home: Callable[[], object],
         timings: VehicleTimings = ARDUPILOT_TIMINGS,
         ready_at_s: float = -math.inf,
+        mission_readback: Callable[[MissionItem], MissionItem] | None = None,
     ) -> None:
+        self._mission_readback = mission_readback or ardupilot_readback
         self._store = store
         self._send = send
         self._text = statustext
@@ -771,7 +785,8 @@ class ArduPilotMissionServer:
         else:
             result = ardupilot_check(item)
         if result == ACCEPTED:
-            stored = ardupilot_readback(item)
+            convert = self._mission_readback if prot.mission_type == MISSION else ardupilot_readback
+            stored = convert(item)
             if prot.mission_type == MISSION and item.seq == 0:
                 stored = home_item(self._home())  # seq 0 is home, whatever was sent
             if prot.atomic:

@@ -32,6 +32,10 @@ from collections.abc import Callable, Mapping
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._vehicle_link import LinkCounters, PacketGate, signing_timestamp_now
+from mavlink_bridge._vehicle_storage import (
+    ardupilot_firmware_readback,
+    px4_firmware_readback,
+)
 from mavlink_bridge._vehicle_transfer import (
     ARDUPILOT_TIMINGS,
     PX4_TIMINGS,
@@ -144,6 +148,14 @@ class LoopbackAutopilot:
         stations (MAVSDK and our bridge on one vehicle).
     peer_timeout_s : float
         How long a silent UDP peer keeps receiving with ``udp_peers="all"``.
+    readback : {"documented", "firmware"}
+        What a download returns. ``"documented"`` (default): PX4 returns items exactly as
+        uploaded; ArduPilot applies the changes the project reference documents (frame 6 -> 3,
+        NaN -> 0.0, autocontinue 1, home at 0). ``"firmware"``: the per-command storage of the
+        real firmware (`mavlink_bridge._vehicle_storage`): PX4 drops unused params, wraps yaw
+        and answers in the ``_INT`` frames; ArduCopter keeps only what its 15-byte commands
+        hold (integer hold time, centimetre altitudes, ...). Use it to prove a GCS's
+        verification tolerates real vehicles.
     """
 
     def __init__(
@@ -164,7 +176,11 @@ class LoopbackAutopilot:
         link_id: int = 0,
         udp_peers: str = "last",
         peer_timeout_s: float = 10.0,
+        readback: str = "documented",
     ) -> None:
+        if readback not in ("documented", "firmware"):
+            raise ValueError(f"readback must be 'documented' or 'firmware', got {readback!r}")
+        self._firmware_readback = readback == "firmware"
         if profile not in PROFILES:
             raise ValueError(f"profile must be one of {PROFILES}, got {profile!r}")
         for name, value in (("system_id", system_id), ("component_id", component_id)):
@@ -296,10 +312,17 @@ class LoopbackAutopilot:
             "timings": self._timings,
         }
         if self.profile == "px4":
-            self._server = Px4MissionServer(**common)
+            self._server = Px4MissionServer(
+                **common, readback=px4_firmware_readback if self._firmware_readback else None
+            )
         else:
             self._server = ArduPilotMissionServer(
-                **common, home=self._vehicle.home, ready_at_s=now + self._not_ready_s
+                **common,
+                home=self._vehicle.home,
+                ready_at_s=now + self._not_ready_s,
+                mission_readback=(
+                    ardupilot_firmware_readback if self._firmware_readback else None
+                ),
             )
         self._stop.clear()
         self._thread = threading.Thread(
