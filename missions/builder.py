@@ -281,7 +281,9 @@ def build_mission(
         "cell): the route is only checked from there"
     )
 
-    notes += _radius_notes(slack, radii, settings, first_waypoint_seq)
+    # Notes name items as the vehicle will number them (ArduPilot: home at seq 0).
+    seq_shift = 1 if settings.firmware == "ardupilot" else 0
+    notes += _radius_notes(slack, radii, settings, first_waypoint_seq + seq_shift)
     if settings.firmware == "ardupilot":
         notes += _ardupilot_notes(slack, settings)
     fence: tuple = ()
@@ -316,7 +318,7 @@ def build_mission(
 
 
 def _radius_notes(slack, radii, settings, first_seq) -> list[str]:
-    """Per-waypoint clamps, reported with PX4 seq numbers (ArduPilot: add 1)."""
+    """Per-waypoint clamps; `first_seq` is the seq of the first NAV_WAYPOINT."""
     notes = []
     corners = slack[1:]
     if len(corners) == 0:
@@ -336,7 +338,7 @@ def _radius_notes(slack, radii, settings, first_seq) -> list[str]:
     tight = np.flatnonzero(corners < settings.min_acceptance_radius_m)
     for index in tight.tolist():
         notes.append(
-            f"WARNING waypoint seq {first_seq + index} (PX4 numbering): slack "
+            f"WARNING waypoint seq {first_seq + index}: slack "
             f"{corners[index]:.3f} m is below the minimum acceptance radius "
             f"{radii[index + 1]:.3f} m; a vehicle switching at the edge of that radius may "
             f"come {radii[index + 1] - corners[index]:.3f} m closer to an obstacle than "

@@ -163,7 +163,8 @@ def test_acceptance_radius_never_exceeds_what_keeps_a_corner_cutting_vehicle_cle
     assert any("smallest slack" in note for note in mission.notes)
 
 
-def test_tight_corner_is_clamped_to_the_minimum_and_reported():
+@pytest.mark.parametrize("firmware, corner_seq", [("px4", 2), ("ardupilot", 3)])
+def test_tight_corner_is_clamped_to_the_minimum_and_reported(firmware, corner_seq):
     inflated, georef, drone, _ = block_world()
     # The corner at (11.2, 11.2) is 0.9 m from the obstacle corner: slack 0.4 - 0.5 < 0.
     path = grid_path([[2, 11.2], [11.2, 11.2], [11.2, 2]], 1.0)
@@ -172,10 +173,13 @@ def test_tight_corner_is_clamped_to_the_minimum_and_reported():
         inflated,
         georef,
         drone,
-        FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, min_acceptance_radius_m=0.15),
+        FlightSettings(
+            cruise_alt_m=10, cruise_speed_m_s=3, min_acceptance_radius_m=0.15, firmware=firmware
+        ),
     )
-    assert mission.items[2].param2 == pytest.approx(0.15)
-    warnings = [n for n in mission.notes if n.startswith("WARNING waypoint seq 2")]
+    assert mission.items[corner_seq].param2 == pytest.approx(0.15)
+    # The warning names the item as the vehicle numbers it.
+    warnings = [n for n in mission.notes if n.startswith(f"WARNING waypoint seq {corner_seq}:")]
     assert len(warnings) == 1 and "closer to an obstacle" in warnings[0]
 
 

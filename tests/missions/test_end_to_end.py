@@ -142,4 +142,4 @@ def test_acceptance_radii_are_safe_on_random_maps(world):
         if radii[k - 1] > safe + 1e-6:
             # Only allowed when the floor forced it, and then the user is told.
             assert radii[k - 1] == pytest.approx(settings_.min_acceptance_radius_m)
-            assert any(n.startswith(f"WARNING waypoint seq {k + 1} ") for n in mission.notes)
+            assert any(n.startswith(f"WARNING waypoint seq {k + 1}:") for n in mission.notes)
