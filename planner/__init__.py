@@ -10,6 +10,7 @@ from planner.clearance import (
     segment_clearance_m,
     segment_clears,
 )
+from planner.distance import ClearanceField, clearance_field
 from planner.errors import (
     DroneSpecError,
     EndpointError,
@@ -28,6 +29,7 @@ from planner.reduction import Reduction, reduce_path, reduce_waypoints
 
 __all__ = [
     "MODES",
+    "ClearanceField",
     "DroneSpec",
     "DroneSpecError",
     "EndpointError",
@@ -39,6 +41,7 @@ __all__ = [
     "OccupancyGrid",
     "PlannerError",
     "Reduction",
+    "clearance_field",
     "inflate",
     "load_map",
     "plan_path",
