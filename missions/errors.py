@@ -73,7 +73,11 @@ class ScenarioError(MissionFileError):
         key: str | None = None,
     ) -> None:
         self.key = key
-        super().__init__(f"{key}: {message}" if key else message, path=path, line=line)
+        text = f"{key}: {message}" if key else message
+        super().__init__(text, path=path, line=line)
+        if path is None and line is None:
+            # Not from a file (flags, values built in code): no "<mission>:" location prefix.
+            Exception.__init__(self, text)
 
 
 class MissionValueError(MissionError, ValueError):
