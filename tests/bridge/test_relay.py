@@ -207,3 +207,28 @@ def test_lossy_relay_in_front_of_the_loopback_vehicle(profile, raw_gcs):
         assert len(stored) == len(items)
         assert [i.x for i in stored[1:]] == [i.x for i in items[1:]]
         assert relay.counters("uplink").dropped > 0 and relay.counters("downlink").dropped > 0
+
+
+def test_relay_process_mode_forwards_a_heartbeat(raw_gcs):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    with LoopbackAutopilot("px4") as vehicle:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "mavlink_bridge.relay", "--listen", "127.0.0.1:0",
+             "--forward", f"127.0.0.1:{vehicle.port}", "--dup", "0.1", "--seed", "3"],
+            stdout=subprocess.PIPE, text=True, cwd=repo,
+            env=dict(os.environ, PYTHONPATH=str(repo), MAVLINK20="1"),
+        )  # fmt: skip
+        try:
+            line = proc.stdout.readline()
+            assert line.startswith("relaying "), line
+            port = int(line.split()[1])
+            hb = raw_gcs(port).hello(timeout=5)
+            assert hb is not None and hb.autopilot == 12
+        finally:
+            proc.terminate()
+            assert proc.wait(timeout=10) == 0
