@@ -72,19 +72,25 @@ NO_DIRECTION = 8  # the start node: every direction is a successor direction
 DX = np.array([1, 0, -1, 0, 1, -1, -1, 1], dtype=np.int64)
 DY = np.array([0, 1, 0, -1, 1, 1, -1, -1], dtype=np.int64)
 
-# Per-node search state in one record, so a node costs one cache line, not five: ``g`` cost
-# so far, ``stamp`` the query generation that wrote the record, ``pos`` heap slot (-1 closed),
-# ``parent`` node id, ``arrived`` direction of the step into the node.
+# Search state lives in a sparse set, so nothing is cleared between queries and a query
+# touches memory in proportion to the nodes it reaches, not to the map: ``index[cell]`` (4
+# bytes per cell, never initialised) names a slot of ``state``, and the slot is valid only if
+# ``slot < used`` and ``state[slot].cell == cell`` (``used`` restarts at 0 every query). A
+# record is one cache line's worth: ``g`` cost so far, ``cell`` its node, ``pos`` heap slot
+# (-1 once closed), ``parent`` node id, ``arrived`` direction of the step into the node. On a
+# 4096 x 4096 map a full-size record array would page in ~400 MB on the first query; the
+# index pages in at most 67 MB and the records only what the search reaches.
 NODE_STATE = np.dtype(
     [
         ("g", np.float64),
-        ("stamp", np.int32),
+        ("cell", np.int32),
         ("pos", np.int32),
         ("parent", np.int32),
         ("arrived", np.int32),
     ],
     align=True,
 )
+SIZE, USED = 0, 1  # slots of the ``count`` array: heap size, state records in use
 __all__ = ["HEAP_ENTRY", "NODE_STATE", "build_jump_tables", "jps_kernel"]
 
 
@@ -163,25 +169,30 @@ def _jump_straight_table(tables, n, nx, ny, d, gx, gy, goal, step) -> int:
 
 
 @njit(cache=True)
-def _relax(state, heap, size, gen, j, n, d, cost, goal, stride) -> int:
+def _relax(index, state, heap, count, j, n, d, cost, goal, stride) -> None:
     """Offer node `j`, reached from `n` by a route that ends with direction `d`."""
-    s = state[j]
-    if s.stamp != gen:
-        s.stamp = gen
+    k = index[j]
+    if k < 0 or k >= count[USED] or state[k].cell != j:
+        k = count[USED]
+        count[USED] = k + 1
+        index[j] = k
+        s = state[k]
+        s.cell = j
         s.g = cost
         s.parent = n
         s.arrived = d
-        return heap_push(heap, state, size, j, cost + _octile(j, goal, stride), cost)
+        count[SIZE] = heap_push(heap, state, count[SIZE], k, cost + _octile(j, goal, stride), cost)
+        return
+    s = state[k]
     if s.pos >= 0 and cost < s.g:
         s.g = cost
         s.parent = n
         s.arrived = d
-        heap_decrease(heap, state, j, cost + _octile(j, goal, stride), cost)
-    return size
+        heap_decrease(heap, state, k, cost + _octile(j, goal, stride), cost)
 
 
 @njit(cache=True)
-def _table_diagonal(tables, state, heap, size, gen, n, g_n, d, offset, goal, stride) -> int:
+def _table_diagonal(tables, index, state, heap, count, n, g_n, d, offset, goal, stride) -> None:
     """Jump diagonally from `n` with the tables; offer every straight jump point on the way.
 
     Intermediate pruning (Harabor & Grastien 2014): a diagonal cell whose straight component
@@ -223,29 +234,26 @@ def _table_diagonal(tables, state, heap, size, gen, n, g_n, d, offset, goal, str
                 along = vertical
             cost = g_n + _octile(n, goal, stride)
             if ahead == 0:  # ck is the goal
-                return _relax(state, heap, size, gen, goal, n, d, cost, goal, stride)
+                _relax(index, state, heap, count, goal, n, d, cost, goal, stride)
+                return
             if ahead > 0 and _reach(tables[ck, along]) >= ahead:
-                size = _relax(state, heap, size, gen, goal, n, along, cost, goal, stride)
+                _relax(index, state, heap, count, goal, n, along, cost, goal, stride)
         if v <= 0:
-            return size
+            return
         c = n + stop * step
         k0 = stop
+        cost = g_n + _octile(n, c, stride)
         if c == goal:
-            return _relax(
-                state, heap, size, gen, c, n, d, g_n + _octile(n, c, stride), goal, stride
-            )
+            _relax(index, state, heap, count, c, n, d, cost, goal, stride)
+            return
         cx = nx + stop * dx
         cy = ny + stop * dy
         j = _jump_straight_table(tables, c, cx, cy, a, gx, gy, goal, offset[a])
         if j >= 0:
-            size = _relax(
-                state, heap, size, gen, j, n, a, g_n + _octile(n, j, stride), goal, stride
-            )
+            _relax(index, state, heap, count, j, n, a, g_n + _octile(n, j, stride), goal, stride)
         j = _jump_straight_table(tables, c, cx, cy, b, gx, gy, goal, offset[b])
         if j >= 0:
-            size = _relax(
-                state, heap, size, gen, j, n, b, g_n + _octile(n, j, stride), goal, stride
-            )
+            _relax(index, state, heap, count, j, n, b, g_n + _octile(n, j, stride), goal, stride)
 
 
 @njit(cache=True, inline="always")
@@ -316,7 +324,7 @@ def jps_kernel(
     stride: int,
     start: int,
     goal: int,
-    gen: int,
+    index: np.ndarray,
     state: np.ndarray,
     heap: np.ndarray,
     tables: np.ndarray,
@@ -324,28 +332,32 @@ def jps_kernel(
 ):
     """One query. Returns ``(expansions, length, jump_points, cells)``; length -1 = no path.
 
-    ``state[i].stamp == gen`` marks ``state[i]`` as written by this query, so the arrays
-    are reused without clearing; ``state[i].pos == -1`` means closed. With `use_tables`
+    `index` and `state` are the sparse set described at `NODE_STATE`; nothing needs clearing
+    between queries. With `use_tables`
     the jumps read `tables` (from `build_jump_tables`) instead of scanning.
     """
     offset = DY * stride + DX
     gy, gx = divmod(goal, stride)
-    state[start].stamp = gen
-    state[start].g = 0.0
-    state[start].parent = -1
-    state[start].arrived = NO_DIRECTION
-    size = heap_push(heap, state, 0, start, _octile(start, goal, stride), 0.0)
+    count = np.zeros(2, np.int64)
+    index[start] = 0
+    state[0].cell = start
+    state[0].g = 0.0
+    state[0].parent = -1
+    state[0].arrived = NO_DIRECTION
+    count[USED] = 1
+    count[SIZE] = heap_push(heap, state, 0, 0, _octile(start, goal, stride), 0.0)
     expansions = 0
     found = start == goal
-    while size > 0 and not found:
-        n = heap_pop(heap, state, size)
-        size -= 1
-        state[n].pos = -1
+    while count[SIZE] > 0 and not found:
+        slot = heap_pop(heap, state, count[SIZE])
+        count[SIZE] -= 1
+        state[slot].pos = -1
+        n = state[slot].cell
         if n == goal:
             found = True
             break
         expansions += 1
-        d_in = state[n].arrived
+        d_in = state[slot].arrived
         if d_in == NO_DIRECTION:
             mask = 0xFF
         elif d_in < 4:
@@ -360,21 +372,21 @@ def jps_kernel(
         else:
             k = d_in - 4
             mask = (1 << d_in) | (1 << k) | (1 << ((k + 1) & 3))
-        g_n = state[n].g
+        g_n = state[slot].g
         ny, nx = divmod(n, stride)
         for d in range(8):
             if (mask >> d) & 1 == 0:
                 continue
             if d >= 4:
                 if use_tables:
-                    size = _table_diagonal(
-                        tables, state, heap, size, gen, n, g_n, d, offset, goal, stride
+                    _table_diagonal(
+                        tables, index, state, heap, count, n, g_n, d, offset, goal, stride
                     )
                 else:
                     j = _jump_diagonal(free, n, offset[d - 4], offset[(d - 3) & 3], goal)
                     if j >= 0:
                         cost = g_n + _octile(n, j, stride)
-                        size = _relax(state, heap, size, gen, j, n, d, cost, goal, stride)
+                        _relax(index, state, heap, count, j, n, d, cost, goal, stride)
                 continue
             if use_tables:
                 j = _jump_straight_table(tables, n, nx, ny, d, gx, gy, goal, offset[d])
@@ -382,15 +394,15 @@ def jps_kernel(
                 j = _jump_straight(free, n, offset[d], offset[(d + 1) & 3], goal)
             if j >= 0:
                 cost = g_n + _octile(n, j, stride)
-                size = _relax(state, heap, size, gen, j, n, d, cost, goal, stride)
+                _relax(index, state, heap, count, j, n, d, cost, goal, stride)
     if not found:
         return expansions, -1.0, np.empty((0, 2), np.int64), np.empty((0, 2), np.int64)
-    length, jump_points, cells = trace_path(state, stride, start, goal)
+    length, jump_points, cells = trace_path(index, state, stride, start, goal)
     return expansions, length, jump_points, cells
 
 
 @njit(cache=True)
-def trace_path(state: np.ndarray, stride: int, start: int, goal: int):
+def trace_path(index: np.ndarray, state: np.ndarray, stride: int, start: int, goal: int):
     """Follow parents from goal to start: ``(length, jump_points, cells)`` in map (x, y).
 
     A parent link is a straight ray, a diagonal ray, or (intermediate pruning) a diagonal
@@ -399,7 +411,7 @@ def trace_path(state: np.ndarray, stride: int, start: int, goal: int):
     m = 1
     n = goal
     while n != start:
-        n = state[n].parent
+        n = state[index[n]].parent
         m += 1
     chain = np.empty((m, 2), np.int64)
     n = goal
@@ -408,7 +420,7 @@ def trace_path(state: np.ndarray, stride: int, start: int, goal: int):
         chain[i, 0] = x - 1
         chain[i, 1] = y - 1
         if i > 0:
-            n = state[n].parent
+            n = state[index[n]].parent
     count = 1
     corners = 0
     straight = 0

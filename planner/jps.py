@@ -1,9 +1,9 @@
 """Jump Point Search on an 8-connected grid: octile costs, no corner cutting, optimal.
 
-`JumpPointSearch` is built once per traversability mask and answers many queries; its
-search state (g, parents, heap) is allocated once and reused, with a generation stamp so
-nothing is cleared between queries. The compiled kernel and its direction tables live in
-`planner._jps_kernel`.
+`JumpPointSearch` is built once per traversability mask and answers many queries. Its
+search state (g, parents, heap) is allocated once and reused; it is a sparse set, so
+nothing is cleared between queries and a query only pages in memory for the nodes it
+reaches. The compiled kernel and its direction tables live in `planner._jps_kernel`.
 
 Cells are ``(x, y)`` = (column, row); the mask is indexed ``[y, x]``.
 """
@@ -22,7 +22,6 @@ __all__ = ["JumpPointSearch", "SearchResult", "jps_search"]
 
 # Node ids and heap slots are int32 in the state arrays.
 _MAX_NODES = 2**31 - 1
-_MAX_GENERATION = 2**31 - 2
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,9 +73,9 @@ class JumpPointSearch:
     Notes
     -----
     Not thread-safe: one engine runs one query at a time (its state arrays are shared).
-    Build one engine per thread. Search state is 48 bytes per cell (a 24-byte node record
-    and a 24-byte heap slot), allocated lazily by the OS: only cells a query touches are
-    paged in. Jump tables add 32 bytes per cell, all touched.
+    Build one engine per thread. Search state is 4 bytes per cell (index) plus 48 bytes per
+    node the search reaches (record and heap slot), reserved for the whole map but paged in
+    by the OS only as used. Jump tables add 32 bytes per cell, all touched.
 
     Examples
     --------
@@ -107,9 +106,11 @@ class JumpPointSearch:
         self._height = height
         self._stride = stride
         # Lazily-touched state (np.zeros/np.empty of this size map fresh zero pages).
-        self._state = np.zeros(nodes, dtype=NODE_STATE)
+        # Never initialised: the sparse set (see NODE_STATE) validates every index entry, and
+        # untouched pages of these large arrays are never paged in.
+        self._index = np.empty(nodes, dtype=np.int32)
+        self._state = np.empty(nodes, dtype=NODE_STATE)
         self._heap = np.empty(nodes, dtype=HEAP_ENTRY)
-        self._gen = 0
         self._preprocessing_s = 0.0
         if jump_tables:
             t0 = time.perf_counter()
@@ -161,16 +162,12 @@ class JumpPointSearch:
             free[s] and free[t]
         ):
             self._reject(start, goal)
-        self._gen += 1
-        if self._gen > _MAX_GENERATION:
-            self._state["stamp"] = 0
-            self._gen = 1
         expansions, length, jump_points, cells = jps_kernel(
             free,
             self._stride,
             s,
             t,
-            self._gen,
+            self._index,
             self._state,
             self._heap,
             self._tables,

@@ -260,16 +260,20 @@ def test_reused_engine_gives_the_same_answers_as_fresh_ones():
             assert reused.expansions == fresh.expansions
 
 
-def test_generation_counter_wrap_clears_the_stamps():
-    traversable = np.ones((6, 6), dtype=bool)
-    traversable[1:5, 3] = False
+def test_garbage_in_the_uninitialised_index_does_not_change_results():
+    # White box: the sparse-set index is never cleared; any values in it must be harmless.
+    rng = np.random.default_rng(11)
+    traversable = rng.random((50, 70)) > 0.1
+    traversable[0, 0] = traversable[49, 69] = True
     engine = JumpPointSearch(traversable)
-    before = engine.search((0, 3), (5, 3))
-    engine._gen = 2**31 - 3  # white box: force the wrap-around on the next queries
-    for _ in range(4):
-        again = engine.search((0, 3), (5, 3))
-        assert np.array_equal(again.cells, before.cells)
-    assert engine._gen < 10
+    first = engine.search((0, 0), (69, 49))
+    assert first is not None and first.expansions > 20
+    for fill in (0, 1, -1, 2**31 - 1):
+        engine._index[:] = fill
+        assert np.array_equal(engine.search((0, 0), (69, 49)).cells, first.cells)
+    engine._index[:] = rng.integers(-(2**31), 2**31 - 1, size=engine._index.size)
+    engine._state["cell"] = rng.integers(0, engine._index.size, size=engine._state.size)
+    assert np.array_equal(engine.search((0, 0), (69, 49)).cells, first.cells)
 
 
 def test_results_are_deterministic():
