@@ -460,3 +460,35 @@ def test_replacing_a_file_keeps_its_permissions(tmp_path):
     fresh = tmp_path / "new.geojson"
     write_mission(built(), fresh)
     assert fresh.stat().st_mode & 0o777 == 0o644
+
+
+# -- files written by other tools ---------------------------------------------------------------
+
+
+def test_reads_a_qgc_written_plan(data_dir):
+    mission = read_mission(data_dir / "missions" / "qgc_px4_sample.plan")
+    assert mission.firmware == "px4"
+    assert [i.command for i in mission.items] == [22, 178, 16, 530, 21]
+    assert [i.current for i in mission.items] == [1, 0, 0, 0, 0]
+    takeoff, speed, waypoint, unknown, land = mission.items
+    assert (takeoff.x, takeoff.y, takeoff.z, takeoff.frame) == (473977419, 85455938, 20.0, 3)
+    assert math.isnan(takeoff.param4)
+    assert speed.params == (1.0, 6.0, -1.0, 0.0) and (speed.x, speed.y, speed.z) == (0, 0, 0.0)
+    # A non-positional item with null params: NaN params, 0 position (as MAVSDK reads it).
+    assert unknown.param2 == 1.0 and math.isnan(unknown.param3) and unknown.z == 0.0
+    assert (waypoint.x, waypoint.y) == (473981234, 85461234)
+    assert land.z == 0.0
+    assert mission.planned_home.alt_amsl_m == 488.1
+    assert [(i.command, i.param1) for i in mission.fence] == [(5003, 150.5)]
+    assert [(i.command, i.x, i.z) for i in mission.rally] == [(5100, 473979000, 30.0)]
+    assert (mission.cruise_speed_m_s, mission.hover_speed_m_s) == (15.0, 5.0)
+
+
+def test_reads_a_mission_planner_file(data_dir):
+    mission = read_mission(data_dir / "missions" / "mission_planner_sample.waypoints")
+    assert mission.firmware == "ardupilot"
+    assert [i.command for i in mission.items] == [16, 22, 16, 183, 20]
+    assert mission.planned_home.lat_deg == -35.363262
+    assert mission.planned_home.alt_amsl_m == 584.09
+    # DO_SET_SERVO in frame 3 with 0 / 0 coordinates: kept as written.
+    assert mission.items[3].params == (9.0, 1500.0, 0.0, 0.0)
