@@ -30,7 +30,13 @@ import numpy as np
 import planner
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.client import clear_mission, download_mission, upload_mission
-from mavlink_bridge.errors import CommandRejected, FlightCheckError, TransferTimeout
+from mavlink_bridge.errors import (
+    BridgeValueError,
+    CommandRejected,
+    FlightCheckError,
+    LinkError,
+    TransferTimeout,
+)
 from mavlink_bridge.flight import FlightParams, FlightSimulator, trajectory_clearance
 from mavlink_bridge.link import connect
 from mavlink_bridge.signing import SigningConfig, load_key
@@ -69,6 +75,7 @@ __all__ = [
     "run_demo",
     "run_simulator",
     "scenario_from_options",
+    "split_listen",
     "upload_file",
 ]
 
@@ -782,17 +789,23 @@ class SimulatorOptions:
                                    self.latency_ms))
 
 
-def _split_listen(listen: str) -> tuple[str, int]:
+def split_listen(listen: str) -> tuple[str, int]:
+    """``"HOST:PORT"`` -> ``(host, port)``; port 0 means any free port.
+
+    Raises
+    ------
+    BridgeValueError
+        Not HOST:PORT with a port in 0..65535.
+    """
     host, sep, port = listen.rpartition(":")
     if not sep or not host:
-        raise ScenarioError(f"--listen must be HOST:PORT, got {listen!r}", key="--listen")
+        raise BridgeValueError(f"listen address must be HOST:PORT, got {listen!r}")
     try:
         number = int(port)
     except ValueError:
-        raise ScenarioError(f"--listen port must be a number, got {port!r}",
-                            key="--listen") from None
+        raise BridgeValueError(f"listen port must be a number, got {port!r}") from None
     if not 0 <= number <= 65535:
-        raise ScenarioError(f"--listen port {number} is outside 0..65535", key="--listen")
+        raise BridgeValueError(f"listen port {number} is outside 0..65535")
     return host, number
 
 
@@ -839,7 +852,7 @@ class _Vehicle:
                  heartbeat_hz: float = 1.0) -> None:
         from mavlink_bridge.loopback import LoopbackAutopilot
 
-        host, port = _split_listen(listen)
+        host, port = split_listen(listen)
         self._relay = None
         inner = f"{host}:{port}" if not faults else "127.0.0.1:0"
         self.autopilot = LoopbackAutopilot(
@@ -854,17 +867,23 @@ class _Vehicle:
         self._listen = (host, port)
 
     def start(self) -> None:
-        self.autopilot.start()
-        if self._faults:
-            from mavlink_bridge.relay import FaultyRelay
+        host, port = self._listen
+        try:
+            self.autopilot.start()
+            if self._faults:
+                from mavlink_bridge.relay import FaultyRelay
 
-            host, port = self._listen
-            self._relay = FaultyRelay(
-                listen=f"{host}:{port}",
-                forward_to=f"127.0.0.1:{self.autopilot.port}",
-                **self._faults,
-            )
-            self._relay.start()
+                self._relay = FaultyRelay(
+                    listen=f"{host}:{port}",
+                    forward_to=f"127.0.0.1:{self.autopilot.port}",
+                    **self._faults,
+                )
+                self._relay.start()
+        except OSError as exc:
+            # The one boundary where socket errors become ours: a busy port, a bad address.
+            self.stop()
+            raise LinkError(f"cannot listen on udp {host}:{port}: {exc.strerror or exc}",
+                            url=f"udpin:{host}:{port}") from exc
 
     @property
     def port(self) -> int:
@@ -877,6 +896,7 @@ class _Vehicle:
     def stop(self) -> None:
         if self._relay is not None:
             self._relay.stop()
+            self._relay = None
         self.autopilot.stop()
 
     def __enter__(self) -> _Vehicle:

@@ -106,6 +106,13 @@ def _count(low: int = 0):
     return parse
 
 
+def _listen(text: str) -> str:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or int(port) > 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT (port 0..65535), got {text!r}")
+    return text
+
+
 _probability = _number(0.0, 1.0)
 _positive = _number(0.0, strict_low=True)
 _nonnegative = _number(0.0)
@@ -216,7 +223,11 @@ def _build_parser() -> _Parser:
         "Faults are injected by a relay in front of it. SIGINT/SIGTERM stop it (exit 0).",
     )
     sim.add_argument(
-        "--listen", default="127.0.0.1:14550", metavar="HOST:PORT", help="UDP address (port 0: any)"
+        "--listen",
+        type=_listen,
+        default="127.0.0.1:14550",
+        metavar="HOST:PORT",
+        help="UDP address (port 0: any free port, printed at start)",
     )
     sim.add_argument("--profile", choices=("px4", "ardupilot"), default="px4")
     sim.add_argument("--loss", type=_probability, default=0.0, metavar="P", help="drop rate")

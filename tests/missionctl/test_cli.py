@@ -97,6 +97,7 @@ def test_help_exits_zero(capsys):
         ("plan", "--start", "a,b"),
         ("plan", "--start", "1,2,3"),
         ("sim", "--loss", "1.5"),
+        ("sim", "--listen", "nohost"),
         ("upload", "x.plan"),  # --connect missing
         ("upload", "x.plan", "--connect", "udpout:127.0.0.1:9", "--timeout", "-1"),
     ],
@@ -159,6 +160,7 @@ def test_plan_flags_without_scenario_must_name_what_is_missing(capsys, tmp_path)
     code, _, err = run(capsys, "plan", "--map", str(write_map(tmp_path, ROOM)), "--out",
                        str(tmp_path))
     assert code == 2 and "--start" in err and "--drone-radius" in err
+    assert "<mission>" not in err
 
 
 def test_out_of_range_origin_exits_2_naming_the_key(capsys, room, tmp_path):
@@ -328,6 +330,18 @@ def test_sim_process_answers_an_upload_and_exits_0_on_sigint(capsys, tmp_path):
         stdout, stderr = stop_sim(process, signal.SIGINT)
     assert process.returncode == 0, stderr
     assert "simulator stopped" in stdout and "Traceback" not in stderr
+
+
+def test_sim_on_a_busy_port_exits_4_naming_the_address(capsys):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        port = busy.getsockname()[1]
+        code, _, err = run(capsys, "sim", "--listen", f"127.0.0.1:{port}")
+        assert code == 4 and f"127.0.0.1:{port}" in err and err.count("\n") == 1
+        code, _, err = run(capsys, "sim", "--listen", f"127.0.0.1:{port}", "--loss", "0.1")
+        assert code == 4  # the relay in front takes the address
 
 
 def test_sim_process_exits_0_on_sigterm():
