@@ -59,6 +59,7 @@ WARTHOG_MS = {
 
 PROBLEM = {
     "jps": "same (octile, no corner cutting)",
+    "jps_plus": "same; JPS+ jump tables built once per map (build time in the first table)",
     "astar": "same",
     "pyastar2d": "EASIER: diagonal step costs 1 (Chebyshev) and corners may be cut",
     "pathfinding": "same (DiagonalMovement.only_when_no_obstacle, octile)",
@@ -163,15 +164,19 @@ def cuts_corner(traversable: np.ndarray, cells_xy: np.ndarray) -> bool:
     return not bool(ok.all())
 
 
-def time_query(fn: Callable, start, goal, repeat: int) -> tuple[float, object]:
+def time_query(fn: Callable, start, goal, repeat: int) -> tuple[float, float, object]:
+    """``(best ms, first-run ms, result)`` over `repeat` runs."""
     best = math.inf
+    first = None
     result = None
     for _ in range(repeat):
         t0 = time.perf_counter_ns()
         result = fn(start, goal)
         t1 = time.perf_counter_ns()
-        best = min(best, (t1 - t0) / 1e6)
-    return best, result
+        ms = (t1 - t0) / 1e6
+        first = ms if first is None else first
+        best = min(best, ms)
+    return best, first, result
 
 
 # --- the solvers ----------------------------------------------------------------------------
@@ -181,6 +186,16 @@ def time_query(fn: Callable, start, goal, repeat: int) -> tuple[float, object]:
 
 def make_jps(traversable):
     engine = JumpPointSearch(traversable)
+
+    def query(start, goal):
+        r = engine.search(start, goal)
+        return None if r is None else r.cells
+
+    return query, engine
+
+
+def make_jps_plus(traversable):
+    engine = JumpPointSearch(traversable, jump_tables=True)
 
     def query(start, goal):
         r = engine.search(start, goal)
@@ -324,6 +339,7 @@ def make_tcod_graph(traversable):
 
 SOLVERS = {
     "jps": make_jps,
+    "jps_plus": make_jps_plus,
     "astar": make_astar,
     "pyastar2d": make_pyastar2d,
     "pathfinding": make_pathfinding,
@@ -350,6 +366,10 @@ def run_map(name: str, args, progress) -> dict:
         "queries_total": len(everything),
         "solvers": {},
     }
+    # The pure-Python peers' queries: spread over the subset and the extra queries.
+    step = max(1, math.ceil(len(more) / max(1, args.slow_queries)))
+    slowset = np.concatenate([subset[:: max(1, math.ceil(len(subset) / 10))], more[::step]])
+    slowset = np.unique(slowset)[: max(1, args.slow_queries)]
     for solver in args.solvers:
         try:
             query, extra = SOLVERS[solver](traversable)
@@ -357,22 +377,22 @@ def run_map(name: str, args, progress) -> dict:
             out["solvers"][solver] = {"error": f"import failed: {exc}"}
             progress.update(1)
             continue
-        picks = everything
-        if solver in SLOW:
-            step = max(1, math.ceil(len(everything) / args.slow_queries))
-            picks = np.concatenate([subset[:: max(1, math.ceil(len(subset) / 10))], more[::step]])
-            picks = np.unique(picks)[: args.slow_queries]
+        picks = slowset if solver in SLOW else everything
         repeat = 1 if solver in SLOW or solver == "astar" else args.repeat
         # One untimed call so a JIT or cache load is not billed to the first query.
         s0 = scenarios[int(picks[0])]
         query(s0.start, s0.goal)
-        times, matched, corner, easier_shorter, subset_times = [], 0, 0, 0, []
+        times, firsts, matched, corner, easier_shorter = [], [], 0, 0, 0
+        subset_times, slow_times = [], []
         for i in picks:
             s = scenarios[int(i)]
-            ms, cells = time_query(query, s.start, s.goal, repeat)
+            ms, first, cells = time_query(query, s.start, s.goal, repeat)
             times.append(ms)
+            firsts.append(first)
             if i in subset:
                 subset_times.append(ms)
+            if i in slowset:
+                slow_times.append(ms)
             if cells is None:
                 continue
             length = octile_length(cells)
@@ -387,13 +407,21 @@ def run_map(name: str, args, progress) -> dict:
             "median_ms": float(np.median(times)),
             "median_ms_subset30": float(np.median(subset_times)) if subset_times else None,
             "mean_ms": float(np.mean(times)),
+            "first_run_median_ms": float(np.median(firsts)),
+            "median_ms_slowset": float(np.median(slow_times)) if slow_times else None,
             "optimal_paths": matched,
             "shorter_than_optimum": easier_shorter,
             "paths_cutting_corners": corner,
             "problem": PROBLEM[solver],
         }
-        if solver == "jps" and extra is not None:
-            row["engine_build_ms"] = build_ms(lambda: JumpPointSearch(traversable))
+        if solver in ("jps", "jps_plus") and extra is not None:
+            tables = solver == "jps_plus"
+            row["engine_build_ms"] = min(
+                build_ms(lambda t=tables: JumpPointSearch(traversable, jump_tables=t))
+                for _ in range(args.repeat)
+            )
+            if tables:
+                row["preprocessing_ms"] = extra.preprocessing_s * 1e3
             row["expansions_median"] = float(
                 np.median(
                     [
@@ -410,14 +438,47 @@ def run_map(name: str, args, progress) -> dict:
             row["api_median_ms_subset30"] = float(np.median(api_times))
         out["solvers"][solver] = row
         progress.update(1)
+    if args.inflation:
+        out["inflation"] = time_inflation(grid, args.repeat)
     jps = out["solvers"].get("jps", {})
+    plus = out["solvers"].get("jps_plus", {})
     for solver, row in out["solvers"].items():
-        if solver != "jps" and "median_ms" in row and "median_ms" in jps:
-            peer = row["median_ms"]
-            row["ours_over_peer"] = jps["median_ms"] / peer if peer else None
+        peer = row.get("median_ms")
+        if not peer:
+            continue
+        # Ratios over the same queries (the slow peers ran a subset: compare on it).
+        for key, ours in (("ours_over_peer", jps), ("jps_plus_over_peer", plus)):
+            if solver not in ("jps", "jps_plus") and "median_ms" in ours:
+                mine = ours["median_ms"] if solver not in SLOW else ours.get("median_ms_slowset")
+                row[key] = mine / peer if mine else None
     if name in WARTHOG_MS and jps.get("median_ms_subset30"):
         out["warthog_ms_subset30"] = WARTHOG_MS[name]
         out["ours_over_warthog"] = jps["median_ms_subset30"] / WARTHOG_MS[name]
+    if name in WARTHOG_MS and plus.get("median_ms_subset30"):
+        out["jps_plus_over_warthog"] = plus["median_ms_subset30"] / WARTHOG_MS[name]
+    return out
+
+
+# The drone for the inflation timings: 0.6 m radius, 1 m margin, on 1 m cells.
+BENCH_DRONE = {"radius_m": 0.6, "safety_margin_m": 1.0}
+
+
+def time_inflation(grid, repeat: int) -> dict:
+    """Best-of-`repeat` ms of each inflation mode and of one bare scipy EDT on the map."""
+    from scipy import ndimage
+
+    from planner import MODES, DroneSpec, inflate
+
+    drone = DroneSpec(**BENCH_DRONE)
+    free = ~grid.blocked
+
+    def best(fn):
+        fn()  # warm-up: JIT / cache load is not billed
+        return min(build_ms(fn) for _ in range(max(1, repeat)))
+
+    out = {"edt_ms": best(lambda: ndimage.distance_transform_edt(free))}
+    for mode in MODES:
+        out[f"{mode}_ms"] = best(lambda m=mode: inflate(grid, drone, m))
     return out
 
 
@@ -463,36 +524,58 @@ def markdown(report: dict) -> str:
         "",
         "## JPS vs the C++ reference (median ms on the 30-query subset)",
         "",
-        "| map | size | ours (30) | Warthog C++ | ours / Warthog | ours (all) | JPS expansions"
-        " (median) | engine build ms |",
-        "|---|---|---|---|---|---|---|---|",
+        "| map | size | Warthog JPS C++ | JPS (30) | JPS / Warthog | JPS first run | JPS+ (30)"
+        " | JPS+ / Warthog | JPS+ tables ms | expansions JPS / JPS+ | JPS engine build ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in report["maps"]:
         j = r["solvers"].get("jps", {})
+        p = r["solvers"].get("jps_plus", {})
         lines.append(
-            f"| {r['map']} | {r['shape'][1]}x{r['shape'][0]} | {fmt(j.get('median_ms_subset30'))}"
-            f" | {fmt(r.get('warthog_ms_subset30'))} | {fmt(r.get('ours_over_warthog'), 3)}"
-            f" | {fmt(j.get('median_ms'))} | {fmt(j.get('expansions_median'))}"
+            f"| {r['map']} | {r['shape'][1]}x{r['shape'][0]} | {fmt(r.get('warthog_ms_subset30'))}"
+            f" | {fmt(j.get('median_ms_subset30'))} | {fmt(r.get('ours_over_warthog'), 3)}"
+            f" | {fmt(j.get('first_run_median_ms'))}"
+            f" | {fmt(p.get('median_ms_subset30'))} | {fmt(r.get('jps_plus_over_warthog'), 3)}"
+            f" | {fmt(p.get('preprocessing_ms'), 3)}"
+            f" | {fmt(j.get('expansions_median'))} / {fmt(p.get('expansions_median'))}"
             f" | {fmt(j.get('engine_build_ms'), 3)} |"
         )
     lines += [
         "",
         "## Peers (median ms per query over the same queries; ratio = ours / peer)",
         "",
-        "| map | solver | queries | median ms | ours / peer | optimal paths | corner cuts"
-        " | shorter than optimum |",
-        "|---|---|---|---|---|---|---|---|",
+        "| map | solver | queries | median ms | JPS / peer | JPS+ / peer | optimal paths"
+        " | corner cuts | shorter than optimum |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in report["maps"]:
         for solver, row in r["solvers"].items():
             if "error" in row:
-                lines.append(f"| {r['map']} | {solver} | - | {row['error']} | | | | |")
+                lines.append(f"| {r['map']} | {solver} | - | {row['error']} | | | | | |")
                 continue
             lines.append(
                 f"| {r['map']} | {solver} | {row['queries']} | {fmt(row['median_ms'])}"
-                f" | {fmt(row.get('ours_over_peer'), 3)} | {row['optimal_paths']}/{row['queries']}"
+                f" | {fmt(row.get('ours_over_peer'), 3)} | {fmt(row.get('jps_plus_over_peer'), 3)}"
+                f" | {row['optimal_paths']}/{row['queries']}"
                 f" | {row['paths_cutting_corners']} | {row['shorter_than_optimum']} |"
             )
+    inflation = [r for r in report["maps"] if "inflation" in r]
+    if inflation:
+        modes = [k[:-3] for k in inflation[0]["inflation"] if k != "edt_ms"]
+        lines += [
+            "",
+            f"## Inflation (best ms; drone {BENCH_DRONE}, 1 m cells; ratio to one bare "
+            "scipy.ndimage.distance_transform_edt)",
+            "",
+            "| map | EDT | " + " | ".join(modes) + " |",
+            "|---|---|" + "---|" * len(modes),
+        ]
+        for r in inflation:
+            t = r["inflation"]
+            cells = " | ".join(
+                f"{fmt(t[m + '_ms'], 3)} ({fmt(t[m + '_ms'] / t['edt_ms'], 2)}x)" for m in modes
+            )
+            lines.append(f"| {r['map']} | {fmt(t['edt_ms'], 3)} | {cells} |")
     lines += ["", "Problem each solver solves:", ""]
     lines += [f"- `{k}`: {v}" for k, v in PROBLEM.items() if k in report["args"]["solvers"]]
     api = [
@@ -535,6 +618,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="1 map, 3 queries: a smoke test")
     parser.add_argument("--out", type=Path, default=RESULTS, help="output directory")
     parser.add_argument("--no-warmup", action="store_true", help="skip the start-up timings")
+    parser.add_argument(
+        "--no-inflation", dest="inflation", action="store_false", help="skip inflation timings"
+    )
     args = parser.parse_args(argv)
     from tqdm import tqdm
 
@@ -555,6 +641,11 @@ def main(argv: list[str] | None = None) -> int:
         },
         "maps": [],
     }
+    # Compile / load every kernel once so no timing below pays for it.
+    warm = JumpPointSearch(np.ones((3, 3), dtype=bool), jump_tables=True)
+    warm.search((0, 0), (2, 2))
+    JumpPointSearch(np.ones((3, 3), dtype=bool)).search((0, 0), (2, 2))
+    astar_search(np.ones((3, 3), dtype=bool), (0, 0), (2, 2))
     with tqdm(total=len(maps) * len(args.solvers), desc="search bench", unit="run") as bar:
         for name in maps:
             bar.set_postfix_str(name)
