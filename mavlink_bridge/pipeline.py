@@ -490,7 +490,11 @@ def _draw(inflated, path, out_png: Path, scenario: Scenario, *, trajectory_xy=No
         f"{scenario.name}: {scenario.mode} inflation, r = {scenario.drone.radius_m:g} m, "
         f"D = {scenario.drone.radius_m + scenario.drone.safety_margin_m:g} m"
     )
-    plot_plan(inflated, path, out_png, title=title, trajectory=trajectory_xy)
+    try:
+        plot_plan(inflated, path, out_png, title=title, trajectory=trajectory_xy)
+    except OSError as exc:
+        raise MissionFileError(f"cannot write the figure: {exc.strerror or exc}",
+                               path=str(out_png)) from exc
     return out_png
 
 
