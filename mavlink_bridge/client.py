@@ -18,7 +18,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from mavlink_bridge.compare import Comparison, verify_items
-from mavlink_bridge.errors import BridgeValueError, LinkError
+from mavlink_bridge.errors import BridgeValueError, FinalAckLost, LinkError
 from mavlink_bridge.transfer import (
     Clock,
     ProgressCallback,
@@ -65,6 +65,9 @@ class UploadResult:
     retries : int
         Retransmissions over all transfers (readback included).
     seconds : float
+    final_ack_lost : tuple of int
+        Mission types whose final ACK ArduPilot sent but the link lost (`FinalAckLost`): for
+        these the proof is the item-by-item readback alone.
     """
 
     mission: Mission
@@ -74,6 +77,7 @@ class UploadResult:
     verified: bool = False
     retries: int = 0
     seconds: float = 0.0
+    final_ack_lost: tuple[int, ...] = ()
 
     @property
     def items(self) -> int:
@@ -186,7 +190,10 @@ class MissionClient:
         """Upload the mission, then the fence, then the rally points (those present).
 
         The mission is renumbered for the vehicle's firmware first. With `verify`, each part
-        is downloaded again and compared item by item (`compare.verify_items`).
+        is downloaded again and compared item by item (`compare.verify_items`). If ArduPilot's
+        final ACK of a part is lost (`FinalAckLost`), that readback is the proof: a match
+        counts as uploaded (listed in `UploadResult.final_ack_lost`); without `verify` the
+        error is raised.
 
         Parameters
         ----------
@@ -222,6 +229,7 @@ class MissionClient:
         total = sum(len(items) for _, items in parts)
         offset = 0
         transfers: list[TransferResult] = []
+        ack_lost: list[int] = []
         for kind, items in parts:
             base = offset
 
@@ -229,17 +237,34 @@ class MissionClient:
                 if progress is not None:
                     progress(base + done, total)
 
-            transfers.append(
-                upload_items(
-                    self.link,
-                    items,
-                    mission_type=kind,
-                    progress=part_progress,
-                    cancel=cancel,
-                    firmware=self.firmware,
-                    **self._kw(),
+            part_start = self.clock()
+            try:
+                transfers.append(
+                    upload_items(
+                        self.link,
+                        items,
+                        mission_type=kind,
+                        progress=part_progress,
+                        cancel=cancel,
+                        firmware=self.firmware,
+                        **self._kw(),
+                    )
                 )
-            )
+            except FinalAckLost as lost:
+                # ArduPilot took every item but its ACK was lost. Only the readback below can
+                # prove the plan is stored; without verify this stays an error.
+                if not verify:
+                    raise
+                ack_lost.append(int(kind))
+                transfers.append(
+                    TransferResult(
+                        operation="upload",
+                        mission_type=int(kind),
+                        items=items,
+                        retries=lost.retries,
+                        seconds=self.clock() - part_start,
+                    )
+                )
             offset += len(items)
         comparisons: list[Comparison] = []
         retries = sum(t.retries for t in transfers)
@@ -264,6 +289,7 @@ class MissionClient:
             verified=verify,
             retries=retries,
             seconds=self.clock() - start,
+            final_ack_lost=tuple(ack_lost),
         )
 
     def download(

@@ -8,6 +8,7 @@ Tree::
     │   └── SigningError                  bad key, or only badly signed / unsigned packets arrived
     ├── BridgeValueError(ValueError)      a bad argument (items misnumbered, seq out of range)
     ├── TransferTimeout(TimeoutError)     a protocol step got no answer: step, seq, retries
+    │   └── FinalAckLost                  ArduPilot took every item but its final ACK was lost
     ├── TransferCancelled                 the caller cancelled; MISSION_ACK CANCELLED was sent
     ├── MissionProtocolError              the vehicle broke the protocol (early ACCEPTED, bad seq)
     ├── MissionRejected                   a MISSION_ACK with an error: result code and name, seq
@@ -37,6 +38,7 @@ __all__ = [
     "BridgeError",
     "BridgeValueError",
     "CommandRejected",
+    "FinalAckLost",
     "FlightCheckError",
     "InvalidMissionItem",
     "InvalidParamError",
@@ -190,6 +192,15 @@ class TransferTimeout(BridgeError, TimeoutError):
         self.retries = retries
         self.mission_type = mission_type
         super().__init__(message)
+
+
+class FinalAckLost(TransferTimeout):
+    """Every item was sent and requested, but the vehicle's final ACK never arrived.
+
+    ArduPilot answers our repeat of the last item with ``MAV_MISSION_ERROR`` once its upload
+    has ended, so it will not repeat the ACK. The plan is probably stored, but only a readback
+    can prove it (`MissionClient.upload` with ``verify=True`` does that).
+    """
 
 
 class TransferCancelled(BridgeError):

@@ -36,6 +36,7 @@ from mavlink_bridge._mavlink import item_from_message, item_to_message, mavlink
 from mavlink_bridge.errors import (
     BridgeValueError,
     CommandRejected,
+    FinalAckLost,
     MissionNoSpace,
     MissionProtocolError,
     TransferCancelled,
@@ -364,11 +365,11 @@ class _Session:
             error.vehicle_text = text
         return error
 
-    def timeout(self, step: str, seq: int | None, retries: int, hint: str = "") -> TransferTimeout:
+    def timeout(self, step: str, seq: int | None, retries: int) -> TransferTimeout:
         return TransferTimeout(
             f"{mission_type_name(self.mission_type)} {self.operation}: no answer from system "
             f"{self.target.system} while waiting for {step} after {retries} retries "
-            f"({self.clock() - self.started:.1f} s){hint}",
+            f"({self.clock() - self.started:.1f} s)",
             operation=self.operation,
             step=step,
             seq=seq,
@@ -485,7 +486,6 @@ def upload_items(
     not_ready_since: float | None = None
     not_ready_attempts = 0
     resent_last_item = False  # we repeated items[count - 1] after a timeout
-    final_ack_hint = ""
     step_deadline = clock() + config.timeout_s
     progress_deadline = clock() + config.stall_s
 
@@ -503,7 +503,7 @@ def upload_items(
             stalled = now >= progress_deadline and in_items
             if stalled or retries >= config.max_retries:
                 seq = highest if in_items else None
-                raise s.timeout(waiting_for(), seq, retries, final_ack_hint)
+                raise s.timeout(waiting_for(), seq, retries)
             retries += 1
             total_retries += 1
             s.send(last_sent)
@@ -573,13 +573,19 @@ def upload_items(
             continue
         if result == _ERROR and resent_last_item and firmware == "ardupilot":
             # ArduPilot answers an item outside an upload with ERROR: this is the answer to our
-            # repeat of the last item, so its final ACCEPTED was lost. That is not a success we
-            # may report, but not the vehicle rejecting the plan either.
-            final_ack_hint = (
-                "; the vehicle answered the repeated last item with MAV_MISSION_ERROR, so its "
-                "final ACK was probably lost: download the mission to see what it holds"
+            # repeat of the last item, so its upload has ended and its final ACCEPTED was lost
+            # (or it gave up and its CANCELLED was lost). Not a success we may report, and not
+            # the vehicle rejecting the plan either; waiting longer cannot help.
+            raise FinalAckLost(
+                f"{mission_type_name(mission_type)} upload: every item was sent but the final "
+                "MISSION_ACK was lost (the vehicle answered our repeat of the last item with "
+                "MAV_MISSION_ERROR); download the mission to see what it holds",
+                operation="upload",
+                step="the final MISSION_ACK",
+                seq=highest,
+                retries=retries,
+                mission_type=mission_type,
             )
-            continue
         if result == _NO_SPACE and not in_items and count > 0:
             match = s.wait_text(_CAPACITY_TEXT, since=count_sent_at)
             capacity = int(match.group(1)) if match else None

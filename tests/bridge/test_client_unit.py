@@ -9,7 +9,7 @@ import pytest
 from gcs_fakes import make_items, rig
 
 from mavlink_bridge.client import MissionClient, download_mission, upload_mission
-from mavlink_bridge.errors import BridgeValueError, LinkError, VerificationError
+from mavlink_bridge.errors import BridgeValueError, FinalAckLost, LinkError, VerificationError
 from mavlink_bridge.link import VehicleInfo
 from missions.items import MissionItem
 from missions.mission import HomePosition, Mission
@@ -170,3 +170,45 @@ def test_module_functions_use_the_link_target_and_heartbeat():
     result = upload_mission(link, plan(2))
     assert result.verified
     assert download_mission(link).items == plan(2).items
+
+
+def _ardupilot_losing_final_ack(**options):
+    clock, link = fake_link(autopilot=3, deprecated_requests=True, **options)
+    link.drop_down.append([lambda m: m.get_type() == "MISSION_ACK" and m.type == 0, 1])
+
+    def on_item(v, message):
+        if v.upload is None:
+            v.ack(1, message.mission_type)  # ArduPilot: an item outside an upload -> ERROR
+        else:
+            type(v).on_mission_item_int(v, message)
+
+    link.handlers["MISSION_ITEM_INT"] = on_item
+    return clock, link
+
+
+def test_lost_ardupilot_final_ack_is_proven_by_the_readback():
+    clock, link = _ardupilot_losing_final_ack()
+    result = MissionClient(link, clock=clock).upload(plan(3))
+    assert result.verified and result.final_ack_lost == (0,)
+    assert len(link.stored[0]) == 4
+
+
+def test_lost_ardupilot_final_ack_without_verify_is_an_error():
+    clock, link = _ardupilot_losing_final_ack()
+    with pytest.raises(FinalAckLost):
+        MissionClient(link, clock=clock).upload(plan(3), verify=False)
+
+
+def test_lost_final_ack_with_a_different_readback_is_a_verification_error():
+    clock, link = _ardupilot_losing_final_ack()
+    default = link.handlers["MISSION_ITEM_INT"]
+
+    def truncating(v, message):
+        default(v, message)
+        if v.upload is None and len(v.stored[0]) == 4:
+            v.stored[0] = v.stored[0][:2]  # e.g. the vehicle gave up and kept a partial plan
+
+    link.handlers["MISSION_ITEM_INT"] = truncating
+    with pytest.raises(VerificationError) as info:
+        MissionClient(link, clock=clock).upload(plan(3))
+    assert info.value.field == "count"

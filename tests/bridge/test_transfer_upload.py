@@ -14,9 +14,11 @@ from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.errors import (
     BridgeError,
     BridgeValueError,
+    FinalAckLost,
     InvalidParamError,
     MissionNoSpace,
     MissionProtocolError,
+    MissionResultError,
     TransferCancelled,
     TransferTimeout,
     UnsupportedCommandError,
@@ -404,7 +406,7 @@ def test_upload_rejects_misnumbered_items_before_sending():
     assert vehicle.sent == []
 
 
-def test_ardupilot_lost_final_ack_is_a_timeout_that_says_so_not_a_rejection():
+def test_ardupilot_lost_final_ack_is_final_ack_lost_not_a_rejection():
     # ArduPilot answers an item that arrives after the upload ended with MAV_MISSION_ERROR.
     clock, vehicle, target = rig(deprecated_requests=True)
     vehicle.drop_down.append([kind("MISSION_ACK", type=ACCEPTED), 1])
@@ -416,14 +418,30 @@ def test_ardupilot_lost_final_ack_is_a_timeout_that_says_so_not_a_rejection():
             type(v).on_mission_item_int(v, message)
 
     vehicle.handlers["MISSION_ITEM_INT"] = on_item
-    config = TransferConfig(timeout_s=0.3, max_retries=2)
-    with pytest.raises(TransferTimeout) as info:
-        upload_items(
-            vehicle, make_items(3), target=target, clock=clock, config=config, firmware="ardupilot"
-        )
-    assert "final ACK was probably lost" in str(info.value)
-    assert "final MISSION_ACK" in info.value.step
+    t0 = clock()
+    with pytest.raises(FinalAckLost) as info:
+        upload_items(vehicle, make_items(3), target=target, clock=clock, firmware="ardupilot")
+    err = info.value
+    assert isinstance(err, TransferTimeout) and "final MISSION_ACK was lost" in str(err)
+    assert (err.seq, err.retries) == (2, 1)
+    assert clock() - t0 < 2 * 1.5  # one repeat is conclusive; no point waiting longer
     assert len(vehicle.stored[0]) == 3  # it did store the plan; we just cannot claim it
+
+
+def test_error_to_a_repeated_last_item_from_px4_is_a_rejection():
+    # Only ArduPilot answers a late item with ERROR; from PX4 an ERROR means what it says.
+    clock, vehicle, target = rig()
+    vehicle.drop_down.append([kind("MISSION_ACK", type=ACCEPTED), 1])
+
+    def on_item(v, message):
+        if v.upload is None:
+            v.ack(mavlink.MAV_MISSION_ERROR, 0)
+        else:
+            type(v).on_mission_item_int(v, message)
+
+    vehicle.handlers["MISSION_ITEM_INT"] = on_item
+    with pytest.raises(MissionResultError):
+        upload_items(vehicle, make_items(2), target=target, clock=clock, firmware="px4")
 
 
 @settings(max_examples=60, deadline=None)
