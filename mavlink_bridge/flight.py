@@ -479,7 +479,7 @@ class FlightSimulator:
                 return _RESULT_DENIED
             start = first
         else:
-            start = max(first_real, missions.current_seq)
+            start = self._resume_seq(missions)
         self._last_seq = last if last > 0 else None
         self._enter_mission(start, missions)
         return _RESULT_ACCEPTED
@@ -497,7 +497,7 @@ class FlightSimulator:
             if self._running():
                 return _RESULT_ACCEPTED
             self._last_seq = None
-            self._enter_mission(missions.current_seq, missions)
+            self._enter_mission(self._resume_seq(missions), missions)
             return _RESULT_ACCEPTED
         if sub == 3:
             self._leave_auto("AUTO.LOITER")
@@ -520,7 +520,7 @@ class FlightSimulator:
             if self._running():
                 return _RESULT_ACCEPTED
             self._last_seq = None
-            self._enter_mission(max(1, missions.current_seq), missions)
+            self._enter_mission(self._resume_seq(missions), missions)
             return _RESULT_ACCEPTED
         if name == "RTL":
             return self._begin_rtl()
@@ -528,6 +528,15 @@ class FlightSimulator:
             return self._begin_land()
         self._leave_auto(name)
         return _RESULT_ACCEPTED
+
+    def _resume_seq(self, missions: MissionStore) -> int:
+        """Where a mission (re)starts: the current item, or the first one after a finished run
+        of the same upload (both stacks restart a completed mission from the beginning)."""
+        first_real = 1 if self.params.profile == "ardupilot" else 0
+        same_upload = missions.version(MissionType.MISSION) == self._mission_version
+        if self._mission_complete and same_upload:
+            return first_real
+        return max(first_real, missions.current_seq)
 
     def _running(self) -> bool:
         """Executing the mission now (a repeated start or mode change changes nothing)."""

@@ -252,6 +252,16 @@ def test_repeated_mission_start_does_not_restart_the_current_leg():
                                reference.sim.trajectory().east_m, atol=1e-9)
 
 
+def test_a_finished_mission_flies_again_from_the_start():
+    flight = start()
+    flight.run()
+    first = flight.sim.reached
+    assert flight.sim.on_command(400, ARM, flight.store) == 0
+    assert flight.sim.on_command(300, START, flight.store) == 0
+    flight.run(until=lambda sim: sim.flight_finished and len(sim.reached) == 2 * len(first))
+    assert flight.sim.reached == first + first
+
+
 def test_mission_start_without_a_mission_is_denied():
     sim = FlightSimulator(home=HOME)
     store = WritableMissionStore()
