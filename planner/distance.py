@@ -138,49 +138,49 @@ def clearance_field(
 
 
 @njit(cache=True)
-def _envelope(f, sites_off, width, best, best_site, v, z):
-    """1-D lower envelope of parabolas ``f[b] + (q - (2b + sites_off))**2`` at ``q = 2x``.
+def _envelope(g, g_col, sites, width, best, best_site, v, z):
+    """1-D lower envelope of parabolas ``g[j] + (q - (2j - 1))**2``, evaluated at ``q = 2x``.
 
-    ``f[b] < 0`` means "no site". Updates ``best`` / ``best_site`` where the envelope is
-    lower. ``v`` (int) and ``z`` (float) are scratch arrays of length ``width + 1``.
+    ``g[j] < 0`` means "no site". Updates ``best`` / ``best_site`` (the blocked column
+    ``g_col[j]``) where the envelope is lower. ``v`` (int) and ``z`` (float) are scratch
+    arrays of length ``sites + 1``.
     """
     k = -1
-    for b in range(width):
-        fb = f[b]
-        if fb < 0:
+    for j in range(sites):
+        gj = g[j]
+        if gj < 0:
             continue
-        s = 2 * b + sites_off
+        s = 2 * j - 1
+        fs = gj + s * s
         while k >= 0:
-            sv = 2 * v[k] + sites_off
-            # Intersection of parabola b with the envelope's last parabola v[k].
-            num = (fb + s * s) - (f[v[k]] + sv * sv)
-            zz = num / (2.0 * (s - sv))
+            sv = 2 * v[k] - 1
+            # Where parabola j overtakes the envelope's last parabola v[k].
+            zz = (fs - (g[v[k]] + sv * sv)) / (2.0 * (s - sv))
             if zz <= z[k]:
                 k -= 1
             else:
                 break
         k += 1
-        v[k] = b
+        v[k] = j
         if k == 0:
             z[k] = -np.inf
         else:
-            sv = 2 * v[k - 1] + sites_off
-            num = (fb + s * s) - (f[v[k - 1]] + sv * sv)
-            z[k] = num / (2.0 * (s - sv))
+            sv = 2 * v[k - 1] - 1
+            z[k] = (fs - (g[v[k - 1]] + sv * sv)) / (2.0 * (s - sv))
     if k < 0:
         return
     z[k + 1] = np.inf
-    j = 0
+    i = 0
     for x in range(width):
         q = 2 * x
-        while z[j + 1] < q:
-            j += 1
-        b = v[j]
-        d = q - (2 * b + sites_off)
-        val = f[b] + d * d
+        while z[i + 1] < q:
+            i += 1
+        j = v[i]
+        d = q - (2 * j - 1)
+        val = g[j] + d * d
         if best[x] < 0 or val < best[x]:
             best[x] = val
-            best_site[x] = b
+            best_site[x] = g_col[j]
 
 
 @njit(cache=True)
@@ -202,10 +202,12 @@ def _exact_square_edt(blocked, key, near_x, near_y, clearance, half_res):
             if last[x] >= 0 and (col_row[y, x] < 0 or last[x] - y < y - col_row[y, x]):
                 col_row[y, x] = last[x]
     f = np.empty(width, dtype=np.int64)
+    g = np.empty(width + 1, dtype=np.int64)
+    g_col = np.empty(width + 1, dtype=np.int64)
     best = np.empty(width, dtype=np.int64)
     best_site = np.empty(width, dtype=np.int64)
-    v = np.empty(width + 1, dtype=np.int64)
-    z = np.empty(width + 1, dtype=np.float64)
+    v = np.empty(width + 2, dtype=np.int64)
+    z = np.empty(width + 2, dtype=np.float64)
     for y in range(height):
         for x in range(width):
             r = col_row[y, x]
@@ -218,10 +220,21 @@ def _exact_square_edt(blocked, key, near_x, near_y, clearance, half_res):
             best[x] = f[x]
             best_site[x] = x
         # Sites left of x are nearest at their right side (bx + 1/2), sites right of x at
-        # their left side (bx - 1/2). Using each shifted parabola for every site only ever
-        # over-estimates the wrong side, so the minimum of the three passes is exact.
-        _envelope(f, 1, width, best, best_site, v, z)
-        _envelope(f, -1, width, best, best_site, v, z)
+        # their left side (bx - 1/2). Using both shifted parabolas for every site only ever
+        # over-estimates the wrong side, so with the own-column term the minimum is exact.
+        # Column b's right-side parabola and column b + 1's left-side one share the vertex
+        # 2b + 1 (half units): one envelope over the W + 1 vertices 2j - 1 serves both, each
+        # vertex keeping the lower of its two columns.
+        for j in range(width + 1):
+            lo = f[j - 1] if j >= 1 else -1
+            hi = f[j] if j < width else -1
+            if lo < 0 or (hi >= 0 and hi < lo):
+                g[j] = hi
+                g_col[j] = j
+            else:
+                g[j] = lo
+                g_col[j] = j - 1
+        _envelope(g, g_col, width + 1, width, best, best_site, v, z)
         for x in range(width):
             key[y, x] = best[x]
             if best[x] < 0:
