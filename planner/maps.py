@@ -123,6 +123,7 @@ def load_map(
     name = os.fspath(path)
     if resolution_m is not None and not (
         isinstance(resolution_m, (int, float))
+        and not isinstance(resolution_m, bool)
         and math.isfinite(resolution_m)
         and resolution_m > 0
     ):

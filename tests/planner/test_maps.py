@@ -298,7 +298,7 @@ def test_unknown_extension_missing_file_and_bad_resolution(tmp_path):
         load_map(tmp_path / "nope.map")
     assert info.value.path == str(tmp_path / "nope.map")
     np.save(tmp_path / "m.npy", PATTERN)
-    for bad in (0.0, -1.0, float("nan"), float("inf")):
+    for bad in (0.0, -1.0, float("nan"), float("inf"), True, "1"):
         with pytest.raises(MapFormatError) as info:
             load_map(tmp_path / "m.npy", resolution_m=bad)
         assert info.value.field == "resolution_m"
