@@ -136,8 +136,8 @@ def plan_path(
     """
     inflated = _as_inflated(inflated_or_grid)
     if snap_within_m is not None and not (
-        isinstance(snap_within_m, (int, float)) and math.isfinite(snap_within_m)
-        and snap_within_m >= 0
+        isinstance(snap_within_m, (int, float)) and not isinstance(snap_within_m, bool)
+        and math.isfinite(snap_within_m) and snap_within_m >= 0
     ):
         raise ValueError(f"snap_within_m must be a finite number >= 0, got {snap_within_m!r}")
     start, start_from = _endpoint(inflated, "start", start, snap_within_m)
