@@ -994,6 +994,9 @@ class DemoReport:
     flown_length_m : float
     flown_min_clearance_m : float
         Minimum clearance of the flown trajectory to the real obstacles.
+    max_deviation_m : float
+        Largest distance of the flown track from the planned polyline (corner cutting
+        inside the acceptance radii, overshoot).
     clearance_at_xy : tuple[float, float]
     finished : bool
         The vehicle executed the whole mission (and, when it lands, disarmed).
@@ -1011,6 +1014,7 @@ class DemoReport:
     wall_seconds: float
     flown_length_m: float
     flown_min_clearance_m: float
+    max_deviation_m: float
     clearance_at_xy: tuple[float, float]
     finished: bool
     reached: tuple[int, ...]
@@ -1063,6 +1067,7 @@ class DemoReport:
                 "wall_seconds": round(self.wall_seconds, 3),
                 "flown_length_m": round(self.flown_length_m, 3),
                 "flown_min_clearance_m": _finite_or_none(self.flown_min_clearance_m),
+                "max_deviation_from_plan_m": round(self.max_deviation_m, 4),
                 "drone_radius_m": self.radius_m,
                 "clearance_ok": self.clearance_ok,
                 "clearance_at_xy": list(self.clearance_at_xy),
@@ -1097,7 +1102,8 @@ class DemoReport:
         lines.append(
             f"flight: {'finished' if self.finished else 'DID NOT FINISH'}, "
             f"{self.flight_seconds:.1f} s simulated in {self.wall_seconds:.1f} s, "
-            f"{self.flown_length_m:.1f} m flown, items reached {list(self.reached)}"
+            f"{self.flown_length_m:.1f} m flown, items reached {list(self.reached)}, "
+            f"at most {self.max_deviation_m:.2f} m off the planned polyline"
         )
         verdict = "OK" if self.clearance_ok else "BELOW RADIUS - UNSAFE"
         lines.append(
@@ -1109,6 +1115,25 @@ class DemoReport:
                 lines.append(f"wrote {kind}: {file}")
         lines.append(f"figure (map, inflated band, waypoints, flown trajectory): {self.figure}")
         return lines
+
+
+def _max_deviation_m(trajectory_xy: np.ndarray, polyline_xy: np.ndarray,
+                     resolution_m: float) -> float:
+    """Largest distance of a flown sample from the planned polyline, in metres."""
+    points = np.asarray(trajectory_xy, dtype=float).reshape(-1, 2)
+    line = np.asarray(polyline_xy, dtype=float).reshape(-1, 2)
+    if len(points) == 0:
+        return 0.0
+    if len(line) == 1:
+        return float(np.hypot(*(points - line[0]).T).max() * resolution_m)
+    a, b = line[:-1], line[1:]  # (K, 2) segments
+    ab = b - a
+    length2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
+    rel = points[:, None, :] - a[None, :, :]  # (N, K, 2)
+    t = np.clip((rel * ab[None]).sum(axis=2) / length2[None], 0.0, 1.0)
+    nearest = a[None] + t[..., None] * ab[None]
+    distance = np.hypot(*(points[:, None, :] - nearest).transpose(2, 0, 1)).min(axis=1)
+    return float(distance.max() * resolution_m)
 
 
 def _command(link, command: int, params: tuple[float, ...], *, timeout_s: float = 1.5,
@@ -1262,6 +1287,11 @@ def run_demo(
         wall_seconds=wall,
         flown_length_m=trajectory.horizontal_length_m,
         flown_min_clearance_m=flown.min_clearance_m,
+        max_deviation_m=_max_deviation_m(
+            cells, plan.path.waypoints if plan.scenario.end_action != "rtl"
+            else np.vstack([plan.path.waypoints, plan.path.waypoints[:1]]),
+            plan.grid.resolution_m,
+        ),
         clearance_at_xy=flown.at_xy,
         finished=finished,
         reached=reached,

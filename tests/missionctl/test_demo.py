@@ -60,6 +60,8 @@ def test_narrow_passage_demo_shows_uniform_failing_and_local_flying(capsys, tmp_
     flight = report["flight"]
     assert flight["finished"] and flight["clearance_ok"]
     assert flight["flown_min_clearance_m"] >= flight["drone_radius_m"] == 0.3
+    # Through the door the vehicle stays inside the 0.45 m slack on each side of the centre.
+    assert flight["max_deviation_from_plan_m"] < 0.45
     assert report["profile"] == "ardupilot" and report["upload"]["verified"]
 
 
