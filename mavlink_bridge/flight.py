@@ -14,6 +14,13 @@ waypoint once inside the acceptance radius, as PX4 multicopters do (``param2`` w
 else ``NAV_ACC_RAD``); the ``ardupilot`` profile ignores ``param2`` and uses a
 ``WPNAV_RADIUS``-like parameter, and holds integer seconds, as ArduCopter does.
 
+Simplifications, on purpose: no wind, sensor noise, battery or failsafes; no auto-disarm
+before takeoff (PX4 ``COM_DISARM_PRFLT``); RTL returns at the current altitude instead of
+climbing to ``RTL_RETURN_ALT`` / ``RTL_ALT`` first (the map is the obstacle layer at cruise
+height, so a straight RTL through obstacles shows up as a clearance failure, which is the
+point); ``MISSION_ITEM_REACHED`` is sent for every item as it completes, DO items included
+(ArduPilot reports navigation items only).
+
 Time: the model integrates with a fixed physics step, driven by the clock the autopilot passes
 to `tick`; ``time_scale`` > 1 simulates faster than real time. With a fake clock the flight is
 fully deterministic. The flown `Trajectory` is recorded for `trajectory_clearance`, which
