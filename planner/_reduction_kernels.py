@@ -181,3 +181,55 @@ def repair_step(blocked, centre, wall, ax, ay, bx, by, target, floor):
                     return True, px, py
     return False, mx, my
 
+
+
+@njit(cache=True)
+def window_dp(blocked, centre, wall, field, pts, q, cand, greedy, window):
+    """Shortest chord sequence over the candidate points, each chord spanning at most
+    `window` candidates, plus the (already checked) legs of the greedy solution, so the
+    result is never longer than `greedy`. Returns path indices of the waypoints."""
+    # Candidates: the turning / jump points and the greedy waypoints, in path order.
+    allc = np.unique(np.concatenate((cand, greedy)))
+    m = allc.shape[0]
+    pos = np.full(pts.shape[0], -1, dtype=np.int64)
+    for k in range(m):
+        pos[allc[k]] = k
+    best = np.full(m, np.inf)
+    prev = np.full(m, -1, dtype=np.int64)
+    best[0] = 0.0
+    # Greedy legs as always-available edges (end index -> start index).
+    gfrom = np.full(m, -1, dtype=np.int64)
+    for k in range(1, greedy.shape[0]):
+        gfrom[pos[greedy[k]]] = pos[greedy[k - 1]]
+    for jj in range(1, m):
+        j = allc[jj]
+        g = gfrom[jj]
+        if g >= 0 and best[g] < np.inf:
+            i = allc[g]
+            best[jj] = best[g] + math.hypot(pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1])
+            prev[jj] = g
+        for ii in range(max(0, jj - window), jj):
+            if best[ii] == np.inf or ii == g:
+                continue
+            i = allc[ii]
+            d = best[ii] + math.hypot(pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1])
+            if d >= best[jj] - 1e-12:
+                continue
+            if _visible(blocked, centre, wall, field, pts, q, i, j):
+                best[jj] = d
+                prev[jj] = ii
+    if best[m - 1] == np.inf:
+        return greedy.copy()
+    count = 0
+    k = m - 1
+    while k >= 0:
+        count += 1
+        k = prev[k]
+    out = np.empty(count, dtype=np.int64)
+    k = m - 1
+    c = count - 1
+    while k >= 0:
+        out[c] = allc[k]
+        c -= 1
+        k = prev[k]
+    return out

@@ -41,8 +41,11 @@ __all__ = ["Reduction", "reduce_path", "reduce_waypoints"]
 _NONE_TARGET_CELLS = 1e-6
 # Failed candidates tolerated past the first blocked run before the anchor stops looking.
 _LOOKAHEAD = 6
-_PULL_CHECKS = 24
-_PULL_PASSES = 3
+_PULL_CHECKS = 8
+# Chords the dynamic programme may try span at most this many candidate points.
+_DP_WINDOW = 12
+_DP_STRIDE = 3
+_PULL_PASSES = 1
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -151,18 +154,44 @@ def _polyline_length(pts: np.ndarray, idx: np.ndarray) -> float:
     return float(np.hypot(d[:, 0], d[:, 1]).sum())
 
 
+def _merge_collinear(pts: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Drop waypoints lying exactly on the line between their neighbours (integer cell
+    centres, so the test is exact). Always valid: the merged leg covers the same points and
+    cells, and its sub-path target is the lower of the two it replaces."""
+    keep = [int(idx[0])]
+    for k in range(1, len(idx) - 1):
+        a = pts[keep[-1]]
+        m = pts[idx[k]]
+        b = pts[idx[k + 1]]
+        u = m - a
+        v = b - m
+        if u[0] * v[1] - u[1] * v[0] == 0 and u[0] * v[0] + u[1] * v[1] > 0:
+            continue
+        keep.append(int(idx[k]))
+    keep.append(int(idx[-1]))
+    return np.array(keep, dtype=np.int64)
+
+
 def _best_of_both_directions(blocked, centre, wall, field, pts, q, cand) -> np.ndarray:
-    """Greedy string pulling is order-dependent: run it from both ends, pull both, keep the
+    """Greedy string pulling, a windowed dynamic programme over candidate cells, one pull
+    pass. String pulling is order-dependent: run all of it from both ends and keep the
     shorter (ties: the forward one)."""
     n = len(pts)
     args = (blocked, centre, wall, field)
+    # The optimum often turns mid-run: let the programme also try every few cells.
+    dp_cand = np.unique(np.concatenate((cand, np.arange(0, n, _DP_STRIDE, dtype=np.int64))))
+    rdp_cand = np.ascontiguousarray((n - 1 - dp_cand)[::-1])
     fwd = _rk.greedy_shortcuts(*args, pts, q, cand, _LOOKAHEAD)
-    fwd = _rk.pull_waypoints(*args, pts, q, fwd, _PULL_CHECKS, _PULL_PASSES)
+    fwd = _rk.window_dp(*args, pts, q, dp_cand, fwd, _DP_WINDOW)
+    fwd = _merge_collinear(pts, _rk.pull_waypoints(*args, pts, q, fwd, _PULL_CHECKS, _PULL_PASSES))
     rpts = np.ascontiguousarray(pts[::-1])
     rq = np.ascontiguousarray(q[::-1])
     rcand = np.ascontiguousarray((n - 1 - cand)[::-1])
     bwd = _rk.greedy_shortcuts(*args, rpts, rq, rcand, _LOOKAHEAD)
-    bwd = _rk.pull_waypoints(*args, rpts, rq, bwd, _PULL_CHECKS, _PULL_PASSES)
+    bwd = _rk.window_dp(*args, rpts, rq, rdp_cand, bwd, _DP_WINDOW)
+    bwd = _merge_collinear(
+        rpts, _rk.pull_waypoints(*args, rpts, rq, bwd, _PULL_CHECKS, _PULL_PASSES)
+    )
     bwd = np.ascontiguousarray((n - 1 - bwd)[::-1])
     if _polyline_length(pts, bwd) < _polyline_length(pts, fwd) - 1e-9:
         return bwd
