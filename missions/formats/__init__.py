@@ -15,8 +15,12 @@ format        items    fence  rally  firmware  speeds  notes
 .geojson      yes      yes    yes    yes       yes     yes
 ============  =======  =====  =====  ========  ======  =====
 
-[1] no ``current`` flag (the first real item is current) and autocontinue as a boolean.
+[1] no ``current`` flag (the first real item is current), autocontinue as a boolean, the
+    ArduPilot seq-0 item rebuilt from ``plannedHomePosition``, fence polygons before circles.
 [2] the caller says which firmware numbering to read (default ArduPilot, the format's own).
+
+`write_mission` returns what the chosen format dropped (`not_kept`), so a caller can tell the
+user instead of losing a geofence silently.
 """
 
 from __future__ import annotations
