@@ -113,8 +113,24 @@ def test_huge_map_is_downsampled_for_the_raster(tmp_path):
     cells = np.array([(i, i) for i in range(100, 4000)], dtype=np.int64)
     path = SimpleNamespace(cells=cells, jump_points=cells[[0, -1]],
                            waypoints=cells[[0, -1]].astype(float))
-    out = plot_plan(inf, path, tmp_path / "huge.png", max_pixels=512)
+    out = plot_plan(inf, path, tmp_path / "huge.png", max_pixels=512, dpi=60)
     with Image.open(out) as img:
         w, h = img.size
-    assert w < 2000 and h < 2000
+    assert 250 < w < 1000 and 250 < h < 1000
     assert _has_colour(out, colormaps["viridis"]((0.55 - 0.4) / 0.6)) > 100
+
+
+def test_plots_a_real_plan_in_every_mode(tmp_path, movingai_dir):
+    from planner import inflate, plan_path
+    from planner.movingai import read_movingai_map
+
+    grid = read_movingai_map(movingai_dir / "den312d.map")
+    for mode in ("none", "uniform", "obstacle", "local"):
+        inflated = inflate(grid, DRONE, mode)
+        path = plan_path(inflated, (10, 13), (51, 74)) if mode != "uniform" else None
+        out = plot_plan(inflated, path, tmp_path / f"{mode}.png", dpi=60)
+        with Image.open(out) as img:
+            assert img.format == "PNG" and img.size[0] > 250
+        if mode != "none":
+            # The band around the walls carries the k = 1 colour in every inflating mode.
+            assert _has_colour(out, colormaps["viridis"](1.0)) > 200
