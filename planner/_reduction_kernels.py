@@ -11,6 +11,10 @@ corresponds to a well-defined grid sub-path.
 ``field`` is the tuple ``(req, scale, floor, own)`` of `leg_clears`: the requirement array
 in metres, 1 / resolution, the floor (r, or the tiny "do not touch" target of mode none) and
 the path's own cells as sorted ``y * width + x`` keys.
+
+Development note: numba's on-disk cache keys these kernels on this file only. After editing
+`planner._clearance_kernels`, delete ``planner/__pycache__/_reduction_kernels.*.nb?`` (or touch
+this file) or the cached machine code keeps calling the old geometry.
 """
 
 from __future__ import annotations
