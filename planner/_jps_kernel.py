@@ -63,6 +63,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.cpython.unsafe.numbers import leading_zeros, trailing_zeros
 
 from planner._heap import HEAP_ENTRY, heap_decrease, heap_pop, heap_push
 
@@ -91,7 +92,7 @@ NODE_STATE = np.dtype(
     align=True,
 )
 SIZE, USED = 0, 1  # slots of the ``count`` array: heap size, state records in use
-__all__ = ["HEAP_ENTRY", "NODE_STATE", "build_jump_tables", "jps_kernel"]
+__all__ = ["HEAP_ENTRY", "NODE_STATE", "build_jump_tables", "jps_kernel", "pack_lines"]
 
 
 @njit(cache=True)
@@ -106,12 +107,104 @@ def _octile(a: int, b: int, stride: int) -> float:
 
 
 @njit(cache=True)
-def _jump_straight(free: np.ndarray, n: int, step: int, side: int, goal: int) -> int:
-    """Jump from `n` along `step`; `side` is one perpendicular offset (``-side`` the other).
+def _jump_diagonal(free, rows, cols, n, a, b, offset, goal, stride) -> int:
+    """Jump diagonally from `n` by ``step_a + step_b`` (two perpendicular straight offsets).
 
-    Returns the jump point or -1 when the ray hits an obstacle first.
+    Stops at the first cell from which a straight component jump finds a jump point; that
+    cell becomes a node (no intermediate pruning: scanning on past it, as `_scan_diagonal`
+    would, costs O(length^2) on open maps without tables, and A* often never needs it).
     """
+    step_a = offset[a]
+    step_b = offset[b]
+    step = step_a + step_b
     while True:
+        # No corner cutting: both orthogonal cells and the target must be free.
+        if free[n + step_a] == 0 or free[n + step_b] == 0 or free[n + step] == 0:
+            return -1
+        n += step
+        if n == goal:
+            return n
+        if _jump_straight_bits(free, rows, cols, n, a, step_a, step_b, goal, stride) >= 0:
+            return n
+        if _jump_straight_bits(free, rows, cols, n, b, step_b, step_a, goal, stride) >= 0:
+            return n
+
+
+# --- bit-parallel straight scans (online JPS) -------------------------------------------
+# Rows (and, transposed, columns) of the padded grid packed 64 cells to a uint64 word: bit
+# ``64 + i`` of line ``k`` is cell ``i`` of that line (a zero word in front keeps every
+# window index positive, one behind keeps the last window in bounds). A straight scan then
+# tests 64 cells per step: stop bits are "blocked" or "free beside but blocked beside the
+# cell behind", the first stop bit is found with a count of trailing (or leading) zeros.
+# Short rays, the common case on cluttered maps, are cheaper cell by cell, so a jump takes
+# a few scalar steps before switching to words.
+
+SCALAR_STEPS = 8
+_ONE = np.uint64(1)
+_ZERO = np.uint64(0)
+
+
+@njit(cache=True, inline="always")
+def _window(line: np.ndarray, p: int) -> np.uint64:
+    """Bits ``p .. p + 63`` of `line` as one word (bit 0 = position p)."""
+    w = p >> 6
+    s = p & 63
+    if s == 0:
+        return line[w]
+    return (line[w] >> np.uint64(s)) | (line[w + 1] << np.uint64(64 - s))
+
+
+@njit(cache=True)
+def _scan_forward(mid, side_a, side_b, x: int, g: int) -> int:
+    """First stop after position `x` on `mid`: jump point position, -1 if blocked first.
+
+    `g` is the goal's position on this line, or -1.
+    """
+    p = x + 1
+    while True:
+        m = _window(mid, p)
+        stop = ~m | (_window(side_a, p) & ~_window(side_a, p - 1))
+        stop |= _window(side_b, p) & ~_window(side_b, p - 1)
+        if p <= g < p + 64:
+            before = stop & ((_ONE << np.uint64(g - p)) - _ONE)
+            if before == _ZERO:
+                return g
+        if stop != _ZERO:
+            k = int(trailing_zeros(stop))
+            if (m >> np.uint64(k)) & _ONE == _ZERO:
+                return -1
+            return p + k
+        p += 64
+
+
+@njit(cache=True)
+def _scan_backward(mid, side_a, side_b, x: int, g: int) -> int:
+    """`_scan_forward` towards lower positions (the cell behind ``q`` is ``q + 1``)."""
+    p = x - 1
+    while True:
+        lo = p - 63
+        m = _window(mid, lo)
+        stop = ~m | (_window(side_a, lo) & ~_window(side_a, lo + 1))
+        stop |= _window(side_b, lo) & ~_window(side_b, lo + 1)
+        if lo <= g <= p:
+            b = g - lo
+            after = (stop >> np.uint64(b + 1)) if b < 63 else _ZERO
+            if after == _ZERO:
+                return g
+        if stop != _ZERO:
+            k = 63 - int(leading_zeros(stop))
+            if (m >> np.uint64(k)) & _ONE == _ZERO:
+                return -1
+            return lo + k
+        p -= 64
+
+
+@njit(cache=True)
+def _jump_straight_bits(free, rows, cols, n, d, step, side, goal, stride) -> int:
+    """Jump from `n` along straight direction `d` (flat `step`; `side` is one perpendicular
+    offset, ``-side`` the other): the jump point, or -1 when the ray hits an obstacle first.
+    Cell by cell for the first `SCALAR_STEPS`, then 64 cells per step."""
+    for _ in range(SCALAR_STEPS):
         n += step
         if free[n] == 0:
             return -1
@@ -123,28 +216,30 @@ def _jump_straight(free: np.ndarray, n: int, step: int, side: int, goal: int) ->
             free[n - side] != 0 and free[back - side] == 0
         ):
             return n
+    y, x = divmod(n, stride)
+    gy, gx = divmod(goal, stride)
+    if d == 0 or d == 2:
+        g = gx + 64 if gy == y else -1
+        if d == 0:
+            r = _scan_forward(rows[y], rows[y - 1], rows[y + 1], x + 64, g)
+        else:
+            r = _scan_backward(rows[y], rows[y - 1], rows[y + 1], x + 64, g)
+        return -1 if r < 0 else y * stride + (r - 64)
+    g = gy + 64 if gx == x else -1
+    if d == 1:
+        r = _scan_forward(cols[x], cols[x - 1], cols[x + 1], y + 64, g)
+    else:
+        r = _scan_backward(cols[x], cols[x - 1], cols[x + 1], y + 64, g)
+    return -1 if r < 0 else (r - 64) * stride + x
 
 
-@njit(cache=True)
-def _jump_diagonal(free: np.ndarray, n: int, step_a: int, step_b: int, goal: int) -> int:
-    """Jump diagonally from `n` by ``step_a + step_b`` (two perpendicular straight offsets).
-
-    Stops at the first cell from which a straight component jump finds a jump point; that
-    cell becomes a node (no intermediate pruning: scanning on past it, as `_scan_diagonal`
-    would, costs O(length^2) on open maps without tables, and A* often never needs it).
-    """
-    step = step_a + step_b
-    while True:
-        # No corner cutting: both orthogonal cells and the target must be free.
-        if free[n + step_a] == 0 or free[n + step_b] == 0 or free[n + step] == 0:
-            return -1
-        n += step
-        if n == goal:
-            return n
-        if _jump_straight(free, n, step_a, step_b, goal) >= 0:
-            return n
-        if _jump_straight(free, n, step_b, step_a, goal) >= 0:
-            return n
+def pack_lines(free2d: np.ndarray) -> np.ndarray:
+    """Pack each row of `free2d` (uint8/bool) into uint64 words as the scans expect."""
+    count, length = free2d.shape
+    words = (64 + length + 63) // 64 + 1
+    buf = np.zeros((count, words * 64), dtype=np.uint8)
+    buf[:, 64 : 64 + length] = free2d
+    return np.packbits(buf, axis=1, bitorder="little").view("<u8")
 
 
 @njit(cache=True)
@@ -329,6 +424,8 @@ def jps_kernel(
     heap: np.ndarray,
     tables: np.ndarray,
     use_tables: bool,
+    rows: np.ndarray,
+    cols: np.ndarray,
 ):
     """One query. Returns ``(expansions, length, jump_points, cells)``; length -1 = no path.
 
@@ -383,7 +480,9 @@ def jps_kernel(
                         tables, index, state, heap, count, n, g_n, d, offset, goal, stride
                     )
                 else:
-                    j = _jump_diagonal(free, n, offset[d - 4], offset[(d - 3) & 3], goal)
+                    j = _jump_diagonal(
+                        free, rows, cols, n, d - 4, (d - 3) & 3, offset, goal, stride
+                    )
                     if j >= 0:
                         cost = g_n + _octile(n, j, stride)
                         _relax(index, state, heap, count, j, n, d, cost, goal, stride)
@@ -391,7 +490,9 @@ def jps_kernel(
             if use_tables:
                 j = _jump_straight_table(tables, n, nx, ny, d, gx, gy, goal, offset[d])
             else:
-                j = _jump_straight(free, n, offset[d], offset[(d + 1) & 3], goal)
+                j = _jump_straight_bits(
+                    free, rows, cols, n, d, offset[d], offset[(d + 1) & 3], goal, stride
+                )
             if j >= 0:
                 cost = g_n + _octile(n, j, stride)
                 _relax(index, state, heap, count, j, n, d, cost, goal, stride)

@@ -15,7 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner._jps_kernel import HEAP_ENTRY, NODE_STATE, build_jump_tables, jps_kernel
+from planner._jps_kernel import (
+    HEAP_ENTRY,
+    NODE_STATE,
+    build_jump_tables,
+    jps_kernel,
+    pack_lines,
+)
 from planner.errors import EndpointError, MapTooLargeError
 
 __all__ = ["JumpPointSearch", "SearchResult", "jps_search"]
@@ -120,6 +126,12 @@ class JumpPointSearch:
         else:
             self._tables = np.zeros((1, 8), dtype=np.int32)
         self._use_tables = bool(jump_tables)
+        if jump_tables:
+            self._rows = self._cols = np.zeros((1, 1), dtype=np.uint64)
+        else:
+            # Bit-packed rows and columns for the 64-cells-per-step straight scans.
+            self._rows = pack_lines(free)
+            self._cols = pack_lines(free.T)
 
     @property
     def preprocessing_s(self) -> float:
@@ -172,6 +184,8 @@ class JumpPointSearch:
             self._heap,
             self._tables,
             self._use_tables,
+            self._rows,
+            self._cols,
         )
         if length < 0:
             return None

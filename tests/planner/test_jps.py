@@ -145,6 +145,43 @@ def test_jps_agrees_with_astar_on_random_maps(case):
         assert_legal_path(traversable, tabled, start, goal)
 
 
+@st.composite
+def long_sparse_maps(draw):
+    """Long, thin, mostly open maps: straight rays of hundreds of cells, which the online
+    search scans 64 cells per word (across word boundaries, both directions, goal mid-ray)."""
+    across = draw(st.integers(1, 7))
+    along = draw(st.integers(60, 400))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    density = draw(st.sampled_from([0.0, 0.005, 0.02, 0.06]))
+    traversable = rng.random((across, along)) >= density
+    if draw(st.booleans()):
+        # A few wall stubs from the edges: forced neighbours far along the rays.
+        for x in rng.integers(0, along, size=rng.integers(1, 6)):
+            traversable[: rng.integers(1, across + 1), x] = False
+    if draw(st.booleans()):
+        traversable = np.ascontiguousarray(traversable.T)  # vertical rays
+    free = np.argwhere(traversable)
+    if len(free) == 0:
+        traversable[0, 0] = True
+        free = np.argwhere(traversable)
+    i = draw(st.integers(0, len(free) - 1))
+    j = draw(st.integers(0, len(free) - 1))
+    return traversable, (int(free[i][1]), int(free[i][0])), (int(free[j][1]), int(free[j][0]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(long_sparse_maps())
+def test_jps_agrees_with_astar_on_long_open_rays(case):
+    traversable, start, goal = case
+    reference = astar_search(traversable, start, goal)
+    for tables in (False, True):
+        ours = JumpPointSearch(traversable, jump_tables=tables).search(start, goal)
+        assert (ours is None) == (reference is None)
+        if ours is not None:
+            assert ours.length_cells == pytest.approx(reference.length_cells, abs=1e-9)
+            assert_legal_path(traversable, ours, start, goal)
+
+
 # --- small cases that pin the move rules ---------------------------------------------------
 
 
