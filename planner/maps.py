@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import struct
 import tokenize
 import warnings
@@ -177,6 +178,13 @@ def _open_image(name: str, max_cells: int, formats: list[str] | None, shown: str
         raise MapFormatError("image not found", path=shown) from exc
     except UnidentifiedImageError as exc:
         raise MapFormatError("not a readable image", path=shown) from exc
+    except Image.DecompressionBombError as exc:
+        # Pillow refuses headers over 2 x MAX_IMAGE_PIXELS before our own check runs; it is
+        # the same refusal (nothing allocated), so report it as one, with the cell count.
+        found = re.search(r"\((\d+) pixels\)", str(exc))
+        cells = int(found.group(1)) if found else 2 * (Image.MAX_IMAGE_PIXELS or 0) + 1
+        limit = min(max_cells, 2 * Image.MAX_IMAGE_PIXELS) if Image.MAX_IMAGE_PIXELS else max_cells
+        raise MapTooLargeError(path=shown, cells=cells, limit=limit) from exc
     except _IMAGE_ERRORS as exc:
         raise MapFormatError(f"corrupt image header: {exc}", path=shown) from exc
     width, height = image.size
