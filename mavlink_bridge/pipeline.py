@@ -404,12 +404,12 @@ def _plan_core(scenario: Scenario, mode: str | None = None, grid=None):
     return grid, drone, inflated, legs, timings
 
 
-def plan_scenario(scenario: Scenario, out_dir: str | os.PathLike, *, figure: bool = True,
-                  trajectory_xy=None) -> PlanResult:
+def plan_scenario(scenario: Scenario, out_dir: str | os.PathLike | None, *,
+                  figure: bool = True, trajectory_xy=None) -> PlanResult:
     """Plan `scenario` and write its mission files (and figure) into `out_dir`.
 
     Files are named after the scenario: ``NAME.plan``, ``NAME.waypoints``, ``NAME.geojson``,
-    ``NAME.png``. `out_dir` is created when missing.
+    ``NAME.png``. `out_dir` is created when missing; None plans without writing anything.
 
     Raises
     ------
@@ -441,14 +441,19 @@ def plan_scenario(scenario: Scenario, out_dir: str | os.PathLike, *, figure: boo
         first = np.asarray(path.waypoints[0], dtype=float)
         rtl_clearance = float(segment_clearance_m(grid, last, first, edge=scenario.edge))
 
-    out = _ensure_dir(Path(out_dir))
-    t = time.perf_counter()
     files: dict[str, Path] = {}
-    for kind, suffix in (("plan", ".plan"), ("waypoints", ".waypoints"), ("geojson", ".geojson")):
-        target = out / f"{scenario.name}{suffix}"
-        write_mission(mission, target)
-        files[kind] = target
-    timings["write"] = time.perf_counter() - t
+    if out_dir is None:
+        figure = False
+    else:
+        out = _ensure_dir(Path(out_dir))
+        t = time.perf_counter()
+        for kind, suffix in (
+            ("plan", ".plan"), ("waypoints", ".waypoints"), ("geojson", ".geojson")
+        ):
+            target = out / f"{scenario.name}{suffix}"
+            write_mission(mission, target)
+            files[kind] = target
+        timings["write"] = time.perf_counter() - t
     if figure:
         t = time.perf_counter()
         files["figure"] = _draw(inflated, path, out / f"{scenario.name}.png", scenario,
@@ -663,29 +668,62 @@ def _type_name(mission_type: int) -> str:
     return {0: "mission", 1: "fence", 2: "rally"}.get(mission_type, str(mission_type))
 
 
+def _is_scenario(path: Path) -> bool:
+    return path.suffix.lower() in (".yaml", ".yml")
+
+
 def upload_file(
     path: str | os.PathLike,
     *,
-    connect: str,
+    connect: str | None = None,
     signing_key: str | bytes | None = None,
     verify: bool = True,
     firmware: str | None = None,
     progress: Callable[[int, int], None] | None = None,
-    timeout_s: float = 10.0,
+    timeout_s: float | None = None,
     target_system: int | None = None,
     baud: int = 57600,
 ) -> TransferReport:
-    """Read a mission file and upload it (mission, fence, rally), verifying by readback.
+    """Upload a mission file, or a scenario's planned mission, verifying by readback.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``.plan`` / ``.waypoints`` / ``.geojson`` mission, or a scenario ``.yaml``: it is
+        planned in memory and its ``link`` section gives the connection, signing key and
+        heartbeat timeout (the arguments here override them).
+    connect : str, optional
+        pymavlink connection string; required for a mission file.
+    timeout_s : float, optional
+        Heartbeat timeout (default: the scenario's ``link.timeout_s``, else 10 s).
 
     Raises
     ------
     missions.MissionError
-        The file is missing or malformed.
+        The file is missing or malformed; no `connect` for a mission file.
+    planner.PlannerError
+        A scenario that cannot be planned.
     BridgeError
         No heartbeat within `timeout_s` (`LinkError`), a rejection, a timeout, a readback
         mismatch (`VerificationError`).
     """
-    mission = read_mission(path)
+    path = Path(path)
+    if _is_scenario(path):
+        scenario = load_scenario(path)
+        mission = plan_scenario(scenario, None).mission
+        link = scenario.link
+        connect = connect or link.connect
+        signing_key = signing_key if signing_key is not None else link.signing_key
+        timeout_s = timeout_s if timeout_s is not None else link.timeout_s
+    else:
+        if connect is None:
+            raise MissionFileError(
+                "--connect is required to upload a mission file (a scenario file carries "
+                "its own link.connect)",
+                path=str(path),
+            )
+        mission = read_mission(path)
+    timeout_s = 10.0 if timeout_s is None else timeout_s
     with _open_link(connect, signing_key=signing_key, timeout_s=timeout_s,
                     target_system=target_system, baud=baud) as link:
         result = upload_mission(link, mission, verify=verify, progress=progress,
@@ -710,7 +748,7 @@ def download_to_file(
     connect: str,
     signing_key: str | bytes | None = None,
     progress: Callable[[int, int], None] | None = None,
-    timeout_s: float = 10.0,
+    timeout_s: float | None = 10.0,
     target_system: int | None = None,
     baud: int = 57600,
 ) -> TransferReport:
@@ -725,7 +763,7 @@ def download_to_file(
         )
     if out.parent != Path() and not out.parent.exists():
         _ensure_dir(out.parent)
-    with _open_link(connect, signing_key=signing_key, timeout_s=timeout_s,
+    with _open_link(connect, signing_key=signing_key, timeout_s=timeout_s or 10.0,
                     target_system=target_system, baud=baud) as link:
         result = download_mission(link, _MISSION_TYPES, progress=progress)
     write_mission(result.mission, out)
@@ -745,12 +783,12 @@ def clear_vehicle(
     *,
     connect: str,
     signing_key: str | bytes | None = None,
-    timeout_s: float = 10.0,
+    timeout_s: float | None = 10.0,
     target_system: int | None = None,
     baud: int = 57600,
 ) -> TransferReport:
     """Clear every mission type on the vehicle (MISSION_CLEAR_ALL, mission_type 255)."""
-    with _open_link(connect, signing_key=signing_key, timeout_s=timeout_s,
+    with _open_link(connect, signing_key=signing_key, timeout_s=timeout_s or 10.0,
                     target_system=target_system, baud=baud) as link:
         firmware = link.vehicle.firmware if link.vehicle is not None else None
         result = clear_mission(link, 255, firmware=firmware or "px4")
@@ -770,16 +808,21 @@ def clear_vehicle(
 
 @dataclass(frozen=True, kw_only=True)
 class SimulatorOptions:
-    """What ``missionctl sim`` runs (see the CLI help for each field)."""
+    """What ``missionctl sim`` runs (see the CLI help for each field).
+
+    The link fields (`profile`, the faults, `seed`, `signing_key`, `capacity`) left None
+    come from the ``link`` section of the scenario given as `scenario_or_map`, else from the
+    defaults (px4, no faults, seed 0, unsigned, the profile's capacity).
+    """
 
     listen: str = "127.0.0.1:14550"
-    profile: str = "px4"
-    loss: float = 0.0
-    dup: float = 0.0
-    reorder: float = 0.0
-    corrupt: float = 0.0
-    latency_ms: float = 0.0
-    seed: int = 0
+    profile: str | None = None
+    loss: float | None = None
+    dup: float | None = None
+    reorder: float | None = None
+    corrupt: float | None = None
+    latency_ms: float | None = None
+    seed: int | None = None
     signing_key: str | bytes | None = None
     capacity: int | None = None
     scenario_or_map: str | None = None
@@ -787,10 +830,25 @@ class SimulatorOptions:
     cruise_speed_m_s: float = 5.0
     max_accel_m_s2: float = 3.0
 
+    def resolved(self, scenario: Scenario | None) -> SimulatorOptions:
+        """These options with every None filled from `scenario` (if any) or the default."""
+        from_file = scenario is not None and scenario.source is not None
+        link = scenario.link if from_file else None
+        values = {}
+        for name, default in (("loss", 0.0), ("dup", 0.0), ("reorder", 0.0), ("corrupt", 0.0),
+                              ("latency_ms", 0.0), ("seed", 0), ("signing_key", None),
+                              ("capacity", None)):
+            mine = getattr(self, name)
+            values[name] = mine if mine is not None else (
+                getattr(link, name) if link is not None else default
+            )
+        profile = self.profile or (scenario.profile if from_file else "px4")
+        return replace(self, profile=profile, **values)
+
     @property
     def has_faults(self) -> bool:
-        return any(v > 0 for v in (self.loss, self.dup, self.reorder, self.corrupt,
-                                   self.latency_ms))
+        return any(v for v in (self.loss, self.dup, self.reorder, self.corrupt,
+                               self.latency_ms))
 
 
 def split_listen(listen: str) -> tuple[str, int]:
@@ -936,6 +994,7 @@ def run_simulator(
     requested one was 0), once it answers.
     """
     home, scenario = _sim_home(options.scenario_or_map)
+    options = options.resolved(scenario)
     drone = scenario.drone if scenario is not None and scenario.source is not None else None
     simulator = FlightSimulator(
         home=home,

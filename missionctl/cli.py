@@ -138,9 +138,9 @@ def _link_options(parser: argparse.ArgumentParser, *, connect_required: bool = T
     parser.add_argument(
         "--timeout",
         type=_positive,
-        default=10.0,
         metavar="S",
-        help="seconds to wait for the vehicle's heartbeat (default 10)",
+        help="seconds to wait for the vehicle's heartbeat (default 10, or the scenario's "
+        "link.timeout_s)",
     )
     parser.add_argument(
         "--target-system",
@@ -198,9 +198,12 @@ def _build_parser() -> _Parser:
     upload = commands.add_parser(
         "upload",
         help="upload a mission file to a vehicle and verify it by reading it back",
+        description="Upload a .plan / .waypoints / .geojson mission (mission, fence and rally "
+        "items) and prove it by downloading it again. A scenario YAML is planned first and "
+        "its link section (connect, signing_key, timeout_s) is used unless flags override it.",
     )
-    upload.add_argument("file", help=".plan, .waypoints or .geojson mission")
-    _link_options(upload)
+    upload.add_argument("file", help=".plan, .waypoints or .geojson mission, or scenario YAML")
+    _link_options(upload, connect_required=False)
     upload.add_argument("--no-verify", action="store_true", help="skip the readback check")
     upload.add_argument(
         "--firmware",
@@ -229,19 +232,20 @@ def _build_parser() -> _Parser:
         metavar="HOST:PORT",
         help="UDP address (port 0: any free port, printed at start)",
     )
-    sim.add_argument("--profile", choices=("px4", "ardupilot"), default="px4")
-    sim.add_argument("--loss", type=_probability, default=0.0, metavar="P", help="drop rate")
-    sim.add_argument("--dup", type=_probability, default=0.0, metavar="P", help="duplicate rate")
-    sim.add_argument("--reorder", type=_probability, default=0.0, metavar="P", help="reorder rate")
-    sim.add_argument("--corrupt", type=_probability, default=0.0, metavar="P", help="corrupt rate")
-    sim.add_argument("--latency-ms", type=_nonnegative, default=0.0, metavar="N")
-    sim.add_argument("--seed", type=_count(0), default=0, metavar="N", help="fault RNG seed")
+    sim.add_argument("--profile", choices=("px4", "ardupilot"), help="default px4")
+    sim.add_argument("--loss", type=_probability, metavar="P", help="drop rate (0)")
+    sim.add_argument("--dup", type=_probability, metavar="P", help="duplicate rate (0)")
+    sim.add_argument("--reorder", type=_probability, metavar="P", help="reorder rate (0)")
+    sim.add_argument("--corrupt", type=_probability, metavar="P", help="corrupt rate (0)")
+    sim.add_argument("--latency-ms", type=_nonnegative, metavar="N", help="added delay (0)")
+    sim.add_argument("--seed", type=_count(0), metavar="N", help="fault RNG seed (0)")
     sim.add_argument("--signing-key", metavar="HEX|FILE", help="require MAVLink 2 signing")
     sim.add_argument("--capacity", type=_count(1), metavar="N", help="mission item capacity")
     sim.add_argument(
         "--map",
         metavar="SCENARIO_OR_MAP",
-        help="scenario YAML (home = its start cell) or map file (home = map centre)",
+        help="scenario YAML or bundled name (home = its start cell; its link section gives "
+        "the defaults of the options above) or a map file (home = map centre)",
     )
     sim.add_argument(
         "--speedup", type=_positive, default=1.0, metavar="X", help="simulated s per real s"

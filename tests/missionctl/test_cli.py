@@ -98,7 +98,6 @@ def test_help_exits_zero(capsys):
         ("plan", "--start", "1,2,3"),
         ("sim", "--loss", "1.5"),
         ("sim", "--listen", "nohost"),
-        ("upload", "x.plan"),  # --connect missing
         ("upload", "x.plan", "--connect", "udpout:127.0.0.1:9", "--timeout", "-1"),
     ],
 )
@@ -257,6 +256,27 @@ def test_signed_vehicle_rejects_an_unsigned_upload_and_accepts_a_signed_one(caps
                              "--signing-key", str(key_file))
         assert code == 0, err
         assert len(autopilot.stored()) == 3
+
+
+def test_upload_a_scenario_plans_it_and_uses_its_link_section(capsys, room, tmp_path):
+    key = "7e" * 32
+    with LoopbackAutopilot("px4", "127.0.0.1:0", signing_key=bytes.fromhex(key)) as autopilot:
+        scenario = room.read_text() + (
+            f"link: {{connect: '{autopilot.address}', signing_key: '{key}', timeout_s: 3}}\n"
+        )
+        room.write_text(scenario)
+        code, out, err = run(capsys, "upload", str(room), "--json")
+        assert code == 0, err
+        data = json.loads(out)
+        assert data["verified"] and data["url"] == autopilot.address
+        stored = autopilot.stored()
+        assert stored[0].command == 22 and stored[-1].command == 21  # takeoff ... land
+        assert data["per_type"]["mission"] == len(stored)
+
+
+def test_upload_of_a_mission_file_needs_connect(capsys, tmp_path):
+    code, _, err = run(capsys, "upload", str(small_mission_file(tmp_path)))
+    assert code == 2 and "--connect" in err
 
 
 def test_nobody_listening_exits_4_within_the_timeout(capsys, tmp_path):
