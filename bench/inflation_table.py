@@ -246,10 +246,11 @@ def render_markdown(result: dict) -> str:
         " clearance target between two cell centres that both meet it (diagonal steps past an"
         " obstacle corner), below the drone radius, repaired by a detour point, flown legs"
         " left below r, and the share of the route's length closer to an obstacle than the mode"
-        " requires at that spot (`required_m` of the cell under it), for the grid path and the"
-        " flown polyline: band lead-ins of endpoints inside the margin count in both; the"
-        " difference is what chords cost (a chord keeps the lowest target of the cells it"
-        " replaces).",
+        " requires at that spot (`required_m` of the cell under it, any shortfall), for the"
+        " grid path and the flown polyline. Band lead-ins of endpoints inside the margin count"
+        " in both; chords are held to each crossed cell's requirement less at most half a cell"
+        " diagonal (the slack a grid step between two safe centres has), which accounts for"
+        " the rest.",
         "",
         "| map | mode | grid steps | below target | below r | repaired | legs below r"
         " | below requirement: grid path / flown (median) |",
