@@ -382,6 +382,16 @@ def _load_npy(name: str, resolution_m: float | None, max_cells: int) -> Occupanc
         cells = int(shape[0]) * int(shape[1])
         if cells > max_cells:
             raise MapTooLargeError(path=name, cells=cells, limit=max_cells)
+        # np.load allocates the whole array before reading: a short file whose header claims
+        # 9 x 10^7 int64 cells would reserve 720 MB only to fail. Check the data is there.
+        needed = cells * dtype.itemsize
+        available = os.fstat(stream.fileno()).st_size - stream.tell()
+        if available < needed:
+            raise MapFormatError(
+                f"the header needs {needed} bytes of cell data, the file holds {available}",
+                path=name,
+                field="data",
+            )
         stream.seek(0)
         try:
             array = np.load(stream, allow_pickle=False)

@@ -193,7 +193,11 @@ def read_movingai_map(
         # Each row is W chars plus "\n" or "\r\n"; a file much longer than that is garbage
         # (or trailing junk) and is refused without reading it all.
         limit = height * (width + 2) + 4096
-        body = stream.read(limit + 1)
+        # read(n) reserves n bytes up front: a 50-byte file whose header claims 10^8 cells
+        # must not cost 100 MB, so read no more than the file holds.
+        size = os.fstat(stream.fileno()).st_size
+        remaining = size - stream.tell() if size > 0 else limit + 1
+        body = stream.read(max(0, min(limit + 1, remaining)))
     if len(body) > limit:
         raise MapFormatError(
             f"grid section longer than {height} rows of {width} characters",
