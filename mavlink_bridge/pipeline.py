@@ -292,6 +292,7 @@ class PlanResult:
             "jump_points": len(self.path.jump_points),
             "waypoints": np.asarray(self.path.waypoints, dtype=float).round(4).tolist(),
             "waypoint_count": len(self.path.waypoints),
+            "waypoints_wgs84": self._waypoints_wgs84(),
             "length_m": float(self.path.waypoints_length_m),
             "grid_length_m": float(self.path.length_m),
             "min_clearance_m": _finite_or_none(self.path.min_clearance_m),
@@ -323,6 +324,10 @@ class PlanResult:
             "timings_s": {k: round(v, 6) for k, v in self.timings_s.items()},
             "files": {k: str(v) for k, v in self.files.items()},
         }
+
+    def _waypoints_wgs84(self) -> list[list[float]]:
+        lat, lon = self.georef.cell_to_geodetic(np.asarray(self.path.waypoints, dtype=float))
+        return [[round(float(a), 8), round(float(b), 8)] for a, b in zip(lat, lon, strict=True)]
 
     def summary_lines(self) -> list[str]:
         """A short human report."""

@@ -131,6 +131,9 @@ def test_plan_json_is_one_object_with_the_documented_keys(capsys, room, tmp_path
         assert key in data
     assert data["cells"] >= 12 and data["waypoint_count"] == len(data["waypoints"])
     assert data["waypoints"][0] == [0.0, 0.0] and data["waypoints"][-1] == [11.0, 7.0]
+    # The same points on the Earth; the first is the takeoff item's position.
+    first = read_mission(tmp_path / "o" / "room.plan").items[0]
+    assert data["waypoints_wgs84"][0] == pytest.approx([first.x * 1e-7, first.y * 1e-7], abs=1e-7)
     assert data["min_clearance_m"] >= 0.3
     assert set(data["files"]) == {"plan", "waypoints", "geojson", "figure"}
     assert all(Path(f).is_file() for f in data["files"].values())
