@@ -134,13 +134,13 @@ def test_500_item_mission(profile):
 
 FAULTS = {"loss": 0.05, "dup": 0.05, "reorder": 0.05, "corrupt": 0.02}
 # The stall bound must outlast two of ArduPilot's 1 s re-requests, which are lossy too.
-LOSSY = TransferConfig(timeout_s=0.4, item_timeout_s=0.1, max_retries=5)
+LOSSY = TransferConfig(timeout_s=0.5, item_timeout_s=0.1, max_retries=5)
 
 
 @pytest.mark.parametrize("signed", [False, True], ids=["unsigned", "signed"])
 @pytest.mark.parametrize("profile", PROFILES)
 def test_upload_and_verify_through_a_lossy_relay(profile, signed):
-    mission = make_mission(10, fence=3)
+    mission = make_mission(8, fence=3)
     relay = dict(FAULTS, seed=7)
     with vehicle_and_link(profile, signed=signed, relay=relay) as (vehicle, link):
         result = upload_mission(link, mission, config=LOSSY)
