@@ -139,8 +139,7 @@ def scenario_from_options(
         ]
         if missing:
             raise ScenarioError(
-                f"without a scenario file these are required: {', '.join(missing)}",
-                key=missing[0],
+                f"without a scenario file these are required: {', '.join(missing)}"
             )
         path = Path(map_path)
         base = Scenario(
@@ -1226,8 +1225,7 @@ def _command(link, command: int, params: tuple[float, ...], *, timeout_s: float 
     )
 
 
-def _wait_for_flight(link, simulator: FlightSimulator, mission: Mission, *,
-                     timeout_s: float) -> tuple[bool, tuple[int, ...]]:
+def _wait_for_flight(link, mission: Mission, *, timeout_s: float) -> tuple[bool, tuple[int, ...]]:
     """Watch the link until the last item is reached (and, if landing, the disarm)."""
     last_seq = len(mission.items) - 1
     lands = mission.items[-1].command in (Command.NAV_LAND, Command.NAV_RETURN_TO_LAUNCH)
@@ -1326,8 +1324,8 @@ def run_demo(
             _command(link, 400, (1.0,))  # MAV_CMD_COMPONENT_ARM_DISARM: arm
             _command(link, 300, (0.0, 0.0))  # MAV_CMD_MISSION_START: from the current item
             budget = _estimated_flight_s(plan) * 3.0 / time_scale + 10.0
-            finished, reached = _wait_for_flight(link, simulator, plan.mission,
-                                                 timeout_s=budget)
+            # Judged from the telemetry over the link, as a ground station would.
+            finished, reached = _wait_for_flight(link, plan.mission, timeout_s=budget)
             wall = time.monotonic() - started
     trajectory = simulator.trajectory()
     if len(trajectory) == 0:
