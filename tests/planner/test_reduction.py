@@ -362,3 +362,60 @@ def test_reduction_on_real_inflation_keeps_every_guarantee(movingai_dir, mode):
         assert red.grid_steps_below_radius == 0
         checked += 1
     assert checked >= 10
+
+
+def _clip_to_cell(a, b, x, y):
+    """The part of segment ab inside cell (x, y)'s closed square, or None (Liang-Barsky)."""
+    t0, t1 = 0.0, 1.0
+    d = (b[0] - a[0], b[1] - a[1])
+    for p, r in ((-d[0], a[0] - (x - 0.5)), (d[0], (x + 0.5) - a[0]),
+                 (-d[1], a[1] - (y - 0.5)), (d[1], (y + 0.5) - a[1])):
+        if p == 0:
+            if r < 0:
+                return None
+            continue
+        t = r / p
+        if p < 0:
+            t0 = max(t0, t)
+        else:
+            t1 = min(t1, t)
+        if t0 > t1:
+            return None
+    return (a[0] + t0 * d[0], a[1] + t0 * d[1]), (a[0] + t1 * d[0], a[1] + t1 * d[1])
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.floats(0.3, 1.2), st.integers(3, 12), st.integers(3, 12))
+def test_leg_check_is_sound_and_only_rejects_for_a_reason(seed, base, h, w):
+    from planner._clearance_kernels import leg_clears
+    from planner.clearance import _field
+
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((h, w)) < 0.06
+    grid = OccupancyGrid(blocked=blocked)
+    centre = _field(grid, False)
+    req = rng.uniform(0.5, 1.6, (h, w))
+    own = np.unique(rng.integers(0, h * w, 4)).astype(np.int64)
+    a = rng.integers(0, [w, h]).astype(float)
+    b = rng.integers(0, [w, h]).astype(float)
+    ok = leg_clears(blocked, centre, False, req, 1.0, 0.5, own, a[0], a[1], b[0], b[1], base)
+    # Independent per-cell view: the exact clearance of the leg's stretch inside each cell
+    # against that cell's target (requirement; own clearance for the path's own band cells).
+    worst_strict = math.inf  # min over cells of clearance - max(base, T)
+    worst_relaxed = math.inf  # same with the half-diagonal slack
+    for y in range(h):
+        for x in range(w):
+            part = _clip_to_cell(a, b, x, y)
+            if part is None:
+                continue
+            t = req[y, x]
+            if centre[y, x] < t and (y * w + x) in own:
+                t = centre[y, x]
+            t = max(t, 0.5)
+            c = segment_clearance_m(grid, part[0], part[1])
+            worst_strict = min(worst_strict, c - max(base, t))
+            worst_relaxed = min(worst_relaxed, c - max(base, t - math.sqrt(0.5)))
+    if ok:
+        assert worst_relaxed >= -1e-9
+    else:
+        assert worst_strict < 1e-9
