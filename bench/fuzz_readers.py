@@ -27,6 +27,7 @@ Writes ``bench/results/fuzz_readers.{json,md}`` (``--out DIR``); crashing inputs
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -54,7 +55,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bridge_bench import write_results  # noqa: E402
 
 import planner  # noqa: E402
-from missions import MissionError, Mission, dumps_mission, load_scenario, read_mission  # noqa: E402
+from missions import Mission, MissionError, dumps_mission, load_scenario, read_mission  # noqa: E402
 from missions.scenario import Scenario  # noqa: E402
 from planner import OccupancyGrid, PlannerError  # noqa: E402
 from planner.movingai import read_scenarios  # noqa: E402
@@ -111,10 +112,8 @@ def _read_mission(path: Path) -> None:
     if not isinstance(mission, Mission):
         raise AssertionError(f"read_mission returned {type(mission).__name__}")
     # A mission we accepted must render again in its own format (or refuse with our error).
-    try:
+    with contextlib.suppress(MissionError):
         dumps_mission(mission, path.suffix.lower())
-    except MissionError:
-        pass
 
 
 @dataclass(frozen=True)
@@ -452,7 +451,8 @@ def _markdown(rows: list[dict], note: str) -> str:
     for r in rows:
         lines.append(
             f"| {r['reader']} | {r['tried']} | {r['parsed_ok']} | {r['typed_errors']} "
-            f"| {r['crashes']} | {r['hangs']} | {1000 * r['max_s']:.1f} | {1000 * r['mean_s']:.2f} |"
+            f"| {r['crashes']} | {r['hangs']} | {1000 * r['max_s']:.1f} "
+            f"| {1000 * r['mean_s']:.2f} |"
         )
     total = sum(r["tried"] for r in rows)
     bad = sum(r["crashes"] + r["hangs"] for r in rows)

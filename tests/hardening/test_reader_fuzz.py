@@ -8,6 +8,7 @@ anything is allocated: checked with tracemalloc), and the seeded mutation fuzzer
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import struct
@@ -79,10 +80,8 @@ def test_any_bytes_into_load_map_give_a_grid_or_a_planner_error(scratch, data, s
 @given(data=st.binary(max_size=2048), suffix=st.sampled_from((".plan", ".waypoints", ".geojson")))
 def test_any_bytes_into_read_mission_give_a_mission_or_a_mission_error(scratch, data, suffix):
     path = _write(scratch, f"raw{suffix}", data)
-    try:
+    with contextlib.suppress(MissionError):
         read_mission(path)
-    except MissionError:
-        pass
 
 
 @FUZZ
@@ -94,7 +93,7 @@ def test_any_bytes_into_read_scenarios_give_queries_or_a_planner_error(scratch, 
     except PlannerError:
         return
     for q in queries:
-        assert 0 <= min(q.start + q.goal)
+        assert min(q.start + q.goal) >= 0
         assert max(q.start[0], q.goal[0]) < q.map_width
         assert max(q.start[1], q.goal[1]) < q.map_height
 
@@ -103,10 +102,8 @@ def test_any_bytes_into_read_scenarios_give_queries_or_a_planner_error(scratch, 
 @given(data=st.binary(max_size=2048))
 def test_any_bytes_into_load_scenario_give_a_scenario_or_a_scenario_error(scratch, data):
     (scratch / "figure5.map").write_bytes((CORPUS / "figure5.map").read_bytes())
-    try:
+    with contextlib.suppress(MissionError):
         load_scenario(_write(scratch, "raw_scenario.yaml", data))
-    except MissionError:
-        pass
 
 
 # -- structured inputs: headers with arbitrary numbers ------------------------------------------
@@ -164,7 +161,8 @@ _descr = st.sampled_from(["|b1", "|u1", "<i8", ">u2", "<f8", "|O", "<c16", "|V3"
 _shape = st.one_of(
     st.tuples(st.integers(-2, 50), st.integers(-2, 50)),
     st.tuples(st.integers(1, 2**40), st.integers(1, 2**40)),
-    st.tuples(st.integers(0, 9)), st.tuples(st.integers(1, 5), st.integers(1, 5), st.integers(1, 5)),
+    st.tuples(st.integers(0, 9)),
+    st.tuples(st.integers(1, 5), st.integers(1, 5), st.integers(1, 5)),
 )  # fmt: skip
 
 
@@ -309,7 +307,8 @@ def test_a_short_file_under_the_limit_is_refused_without_reserving_its_claim(tmp
 def test_fuzz_readers_quick_mode_finds_no_crash_or_hang(tmp_path):
     env = dict(os.environ, MAVLINK20="1", MPLBACKEND="Agg")
     proc = subprocess.run(
-        [sys.executable, str(REPO / "bench" / "fuzz_readers.py"), "--quick", "--out", str(tmp_path)],
+        [sys.executable, str(REPO / "bench" / "fuzz_readers.py"), "--quick",
+         "--out", str(tmp_path)],
         capture_output=True, text=True, env=env, cwd=REPO, timeout=300,
     )  # fmt: skip
     data = json.loads((tmp_path / "fuzz_readers.json").read_text())
