@@ -21,6 +21,7 @@ import datetime
 import json
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -54,13 +55,18 @@ def command(map_path: Path, out: Path, *, figure: bool) -> list[str]:
     return argv
 
 
-def timed_run(argv: list[str]) -> tuple[float, dict]:
+def timed_run(argv: list[str]) -> tuple[float, float, dict]:
+    """(wall s, CPU s of the child, its JSON). CPU time is reported too because on a shared
+    machine the wall time mostly measures the other processes."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     done = subprocess.run(argv, capture_output=True, text=True, cwd=REPO, check=False)
     wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if done.returncode != 0:
         raise SystemExit(f"missionctl failed ({done.returncode}): {done.stderr.strip()}")
-    return wall, json.loads(done.stdout)
+    return wall, cpu, json.loads(done.stdout)
 
 
 def import_breakdown(argv: list[str], top: int = 15) -> list[tuple[str, float]]:
@@ -96,17 +102,21 @@ def main() -> int:
         for figure in (True, False):
             argv = command(args.map, Path(tmp) / ("fig" if figure else "nofig"), figure=figure)
             timed_run(argv)  # warm-up: fills the numba cache if it was cold
-            walls = []
+            walls, cpus = [], []
             inner = None
             for _ in range(max(1, args.repeat)):
-                wall, data = timed_run(argv)
+                wall, cpu, data = timed_run(argv)
                 walls.append(wall)
+                cpus.append(cpu)
                 inner = data["timings_s"]
             key = "with_figure" if figure else "no_figure"
             results[key] = {
                 "second_run_s": round(walls[0], 3),
                 "median_s": round(statistics.median(walls), 3),
                 "runs_s": [round(w, 3) for w in walls],
+                "second_run_cpu_s": round(cpus[0], 3),
+                "min_cpu_s": round(min(cpus), 3),
+                "load_average": [round(v, 2) for v in os.getloadavg()],
                 "in_process_timings_s": inner,
                 "cells": data["cells"],
                 "waypoints": data["waypoint_count"],
@@ -130,15 +140,18 @@ def main() -> int:
         f"{meta['date']}, {meta['machine']}, Python {meta['python']}, map `{meta['map']}` "
         f"(longest .scen query, r = 1 m, margin 1.5 m, mode local). Target < {TARGET_S} s.",
         "",
-        "| run | 2nd run (warm cache) s | median s | in-process load / inflate / plan / "
-        "build / write / figure ms |",
-        "|---|---|---|---|",
+        "| run | 2nd run (warm cache) wall s | median wall s | 2nd run CPU s | load avg | "
+        "in-process load / inflate / plan / build / write / figure ms |",
+        "|---|---|---|---|---|---|",
     ]
     for key, r in results.items():
         t = r["in_process_timings_s"]
         stages = " / ".join(f"{t.get(s, 0) * 1000:.0f}" for s in
                             ("load", "inflate", "plan", "build", "write", "figure"))
-        lines.append(f"| {key} | {r['second_run_s']} | {r['median_s']} | {stages} |")
+        lines.append(
+            f"| {key} | {r['second_run_s']} | {r['median_s']} | {r['second_run_cpu_s']} | "
+            f"{r['load_average'][0]} | {stages} |"
+        )
     if breakdown:
         lines += ["", "Slowest imports (cumulative, `python -X importtime`):", ""]
         lines += [f"- `{name}`: {seconds:.3f} s" for name, seconds in breakdown]
