@@ -73,8 +73,7 @@ class JumpPointSearch:
     jump_tables : bool
         Precompute every jump (JPS+: 8 int32 per cell, O(cells) once, see
         `preprocessing_s`) so that each jump in a query costs O(1) instead of a scan. Worth
-        it when one mask answers many queries. Diagonal jumps then also prune intermediate
-        jump points (fewer heap operations); paths are equally long, not always identical.
+        it when one mask answers many queries; paths and expansions are identical.
 
     Notes
     -----

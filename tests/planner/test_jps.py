@@ -69,11 +69,10 @@ def test_jps_matches_the_scenario_optimum_on_every_benchmark_map(benchmark):
         assert result is not None, s
         assert abs(result.length_cells - s.optimal_length) <= s.optimal_length_tolerance, s
         assert_legal_path(traversable, result, s.start, s.goal)
-        # JPS+ (precomputed jumps, intermediate pruning): as short, legal, no more expansions.
+        # JPS+ (precomputed jumps) expands exactly the same nodes and returns the same path.
         again = tabled.search(s.start, s.goal)
-        assert again.length_cells == pytest.approx(result.length_cells, abs=1e-9), s
-        assert_legal_path(traversable, again, s.start, s.goal)
-        assert again.expansions <= result.expansions
+        assert np.array_equal(again.cells, result.cells), s
+        assert again.expansions == result.expansions
 
 
 def test_jps_and_astar_agree_exactly_on_benchmark_queries(benchmark):
@@ -141,8 +140,8 @@ def test_jps_agrees_with_astar_on_random_maps(case):
         assert ours.length_cells == pytest.approx(reference.length_cells, abs=1e-9)
         assert_legal_path(traversable, ours, start, goal)
         assert_legal_path(traversable, reference, start, goal)
-        assert tabled.length_cells == pytest.approx(reference.length_cells, abs=1e-9)
-        assert_legal_path(traversable, tabled, start, goal)
+        assert np.array_equal(tabled.cells, ours.cells)
+        assert tabled.expansions == ours.expansions
 
 
 @st.composite
@@ -174,12 +173,14 @@ def long_sparse_maps(draw):
 def test_jps_agrees_with_astar_on_long_open_rays(case):
     traversable, start, goal = case
     reference = astar_search(traversable, start, goal)
-    for tables in (False, True):
-        ours = JumpPointSearch(traversable, jump_tables=tables).search(start, goal)
-        assert (ours is None) == (reference is None)
-        if ours is not None:
-            assert ours.length_cells == pytest.approx(reference.length_cells, abs=1e-9)
-            assert_legal_path(traversable, ours, start, goal)
+    ours = JumpPointSearch(traversable).search(start, goal)
+    tabled = JumpPointSearch(traversable, jump_tables=True).search(start, goal)
+    assert (ours is None) == (reference is None) == (tabled is None)
+    if ours is not None:
+        assert ours.length_cells == pytest.approx(reference.length_cells, abs=1e-9)
+        assert_legal_path(traversable, ours, start, goal)
+        assert np.array_equal(tabled.cells, ours.cells)
+        assert tabled.expansions == ours.expansions
 
 
 # --- small cases that pin the move rules ---------------------------------------------------
