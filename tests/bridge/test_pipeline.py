@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mavlink_bridge._demo import max_deviation_m
 from mavlink_bridge.errors import BridgeValueError
 from mavlink_bridge.pipeline import (
     SimulatorOptions,
-    _max_deviation_m,
     plan_scenario,
     scenario_from_options,
     split_listen,
@@ -50,7 +50,7 @@ def test_split_listen():
 def test_max_deviation_is_the_distance_to_the_nearest_segment():
     line = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
     track = np.array([[5.0, 0.5], [10.4, 5.0], [9.0, -0.2]])
-    assert _max_deviation_m(track, line, 2.0) == pytest.approx(1.0)  # 0.5 cells * 2 m
+    assert max_deviation_m(track, line, 2.0) == pytest.approx(1.0)  # 0.5 cells * 2 m
 
 
 def test_flags_override_a_scenario(tmp_path: Path):

@@ -1,0 +1,372 @@
+"""Plan, upload, verify, fly and check in one process (the ``demo`` subcommand).
+
+Part of `mavlink_bridge.pipeline`; see there.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mavlink_bridge._mavlink import mavlink
+from mavlink_bridge._plan_files import (
+    ModeComparison,
+    PlanResult,
+    compare_mode,
+    draw_plan,
+    finite_or_none,
+    plan_scenario,
+)
+from mavlink_bridge._sim_vehicle import SimulatedVehicle, fault_kwargs
+from mavlink_bridge._transfers import open_link
+from mavlink_bridge.client import upload_mission
+from mavlink_bridge.errors import (
+    CommandRejected,
+    FlightCheckError,
+    TransferTimeout,
+)
+from mavlink_bridge.flight import FlightParams, FlightSimulator, trajectory_clearance
+from mavlink_bridge.signing import load_key
+from missions import (
+    Mission,
+)
+from missions.items import Command
+from missions.scenario import (
+    Scenario,
+)
+
+# ---------------------------------------------------------------------------------------------
+# The demo
+
+
+@dataclass(frozen=True, kw_only=True)
+class DemoReport:
+    """What ``missionctl demo`` measured.
+
+    Attributes
+    ----------
+    plan : PlanResult
+    comparisons : tuple of ModeComparison
+        The scenario's `compare_modes`, planned on the same map.
+    upload_seconds : float
+    upload_retries : int
+    verified : bool
+    flight_seconds : float
+        Simulated time in the air (takeoff to touchdown).
+    wall_seconds : float
+        Real time the flight took.
+    flown_length_m : float
+    flown_min_clearance_m : float
+        Minimum clearance of the flown trajectory to the real obstacles.
+    max_deviation_m : float
+        Largest distance of the flown track from the planned polyline (corner cutting
+        inside the acceptance radii, overshoot).
+    clearance_at_xy : tuple[float, float]
+    finished : bool
+        The vehicle executed the whole mission (and, when it lands, disarmed).
+    reached : tuple of int
+        MISSION_ITEM_REACHED seqs seen over the link.
+    figure : Path
+    """
+
+    plan: PlanResult
+    comparisons: tuple[ModeComparison, ...]
+    upload_seconds: float
+    upload_retries: int
+    verified: bool
+    flight_seconds: float
+    wall_seconds: float
+    flown_length_m: float
+    flown_min_clearance_m: float
+    max_deviation_m: float
+    clearance_at_xy: tuple[float, float]
+    finished: bool
+    reached: tuple[int, ...]
+    figure: Path
+    profile: str
+    faults: dict | None = None
+
+    @property
+    def radius_m(self) -> float:
+        return float(self.plan.drone.radius_m)
+
+    @property
+    def clearance_ok(self) -> bool:
+        return self.flown_min_clearance_m >= self.radius_m
+
+    def check(self) -> None:
+        """Raise `FlightCheckError` unless the flight finished with clearance >= the radius."""
+        if not self.finished:
+            raise FlightCheckError(
+                f"the simulated flight did not finish: items reached {list(self.reached)} of "
+                f"{len(self.plan.mission.items)}",
+                reason="unfinished",
+            )
+        if not self.clearance_ok:
+            x, y = self.clearance_at_xy
+            raise FlightCheckError(
+                f"FLOWN CLEARANCE {self.flown_min_clearance_m:.3f} m IS BELOW THE DRONE RADIUS "
+                f"{self.radius_m:g} m near cell ({x:.1f}, {y:.1f}): the aircraft would hit an "
+                "obstacle",
+                reason="clearance",
+                clearance_m=self.flown_min_clearance_m,
+                radius_m=self.radius_m,
+                at_xy=self.clearance_at_xy,
+            )
+
+    def as_dict(self) -> dict:
+        return {
+            "plan": self.plan.as_dict(),
+            "comparisons": [c.as_dict() for c in self.comparisons],
+            "profile": self.profile,
+            "faults": self.faults,
+            "upload": {
+                "seconds": round(self.upload_seconds, 6),
+                "retries": self.upload_retries,
+                "verified": self.verified,
+            },
+            "flight": {
+                "finished": self.finished,
+                "simulated_seconds": round(self.flight_seconds, 3),
+                "wall_seconds": round(self.wall_seconds, 3),
+                "flown_length_m": round(self.flown_length_m, 3),
+                "flown_min_clearance_m": finite_or_none(self.flown_min_clearance_m),
+                "max_deviation_from_plan_m": round(self.max_deviation_m, 4),
+                "drone_radius_m": self.radius_m,
+                "clearance_ok": self.clearance_ok,
+                "clearance_at_xy": list(self.clearance_at_xy),
+                "items_reached": list(self.reached),
+            },
+            "figure": str(self.figure),
+        }
+
+    def summary_lines(self) -> list[str]:
+        p = self.plan
+        path = p.path
+        lines = [f"missionctl demo: {p.scenario.name} - {p.scenario.description}".rstrip(" -")]
+        lines += [f"  {line}" for line in p.summary_lines()[:3]]
+        if self.comparisons:
+            lines.append("inflation modes on this route:")
+            lines.append(
+                f"  {p.scenario.mode:>8}: route found, {path.waypoints_length_m:.2f} m, "
+                f"{len(path.waypoints)} waypoints, min clearance {path.min_clearance_m:.3f} m "
+                "(flown below)"
+            )
+            lines += [f"  {c.summary()}" for c in self.comparisons]
+        fault_text = ""
+        if self.faults:
+            fault_text = " through a fault relay (" + ", ".join(
+                f"{k}={v:g}" for k, v in self.faults.items() if v) + ")"
+        lines.append(
+            f"upload to loopback {self.profile} autopilot{fault_text}: "
+            f"{len(p.mission.items)} mission + {len(p.mission.fence)} fence items in "
+            f"{self.upload_seconds:.2f} s, {self.upload_retries} retries, "
+            f"{'verified by readback' if self.verified else 'NOT verified'}"
+        )
+        lines.append(
+            f"flight: {'finished' if self.finished else 'DID NOT FINISH'}, "
+            f"{self.flight_seconds:.1f} s simulated in {self.wall_seconds:.1f} s, "
+            f"{self.flown_length_m:.1f} m flown, items reached {list(self.reached)}, "
+            f"at most {self.max_deviation_m:.2f} m off the planned polyline"
+        )
+        verdict = "OK" if self.clearance_ok else "BELOW RADIUS - UNSAFE"
+        lines.append(
+            f"flown min clearance {self.flown_min_clearance_m:.3f} m vs drone radius "
+            f"{self.radius_m:g} m: {verdict}"
+        )
+        for kind, file in p.files.items():
+            if kind != "figure":
+                lines.append(f"wrote {kind}: {file}")
+        lines.append(f"figure (map, inflated band, waypoints, flown trajectory): {self.figure}")
+        return lines
+
+
+def max_deviation_m(trajectory_xy: np.ndarray, polyline_xy: np.ndarray,
+                     resolution_m: float) -> float:
+    """Largest distance of a flown sample from the planned polyline, in metres."""
+    points = np.asarray(trajectory_xy, dtype=float).reshape(-1, 2)
+    line = np.asarray(polyline_xy, dtype=float).reshape(-1, 2)
+    if len(points) == 0:
+        return 0.0
+    if len(line) == 1:
+        return float(np.hypot(*(points - line[0]).T).max() * resolution_m)
+    a, b = line[:-1], line[1:]  # (K, 2) segments
+    ab = b - a
+    length2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
+    rel = points[:, None, :] - a[None, :, :]  # (N, K, 2)
+    t = np.clip((rel * ab[None]).sum(axis=2) / length2[None], 0.0, 1.0)
+    nearest = a[None] + t[..., None] * ab[None]
+    distance = np.hypot(*(points[:, None, :] - nearest).transpose(2, 0, 1)).min(axis=1)
+    return float(distance.max() * resolution_m)
+
+
+def _command(link, command: int, params: tuple[float, ...], *, timeout_s: float = 1.5,
+             retries: int = 3) -> None:
+    """Send ``COMMAND_LONG`` and wait for its ``COMMAND_ACK`` (retransmitting, with
+    ``confirmation`` counting up as the spec asks)."""
+    target = link.target
+    values = list(params) + [0.0] * (7 - len(params))
+    for attempt in range(retries + 1):
+        link.send(mavlink.MAVLink_command_long_message(
+            target.system, target.component, command, attempt, *values))
+        deadline = time.monotonic() + timeout_s
+        while (remaining := deadline - time.monotonic()) > 0:
+            message = link.recv(remaining)
+            if message is None:
+                break
+            if message.get_type() == "COMMAND_ACK" and message.command == command:
+                if message.result in (0, 5):  # ACCEPTED, IN_PROGRESS
+                    return
+                raise CommandRejected(command=command, result=message.result)
+    raise TransferTimeout(
+        f"no COMMAND_ACK for command {command} after {retries} retries",
+        operation="command",
+        step=f"COMMAND_ACK for {command}",
+        retries=retries,
+    )
+
+
+def _wait_for_flight(link, mission: Mission, *, timeout_s: float) -> tuple[bool, tuple[int, ...]]:
+    """Watch the link until the last item is reached (and, if landing, the disarm)."""
+    last_seq = len(mission.items) - 1
+    lands = mission.items[-1].command in (Command.NAV_LAND, Command.NAV_RETURN_TO_LAUNCH)
+    reached: list[int] = []
+    disarmed = False
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        message = link.recv(0.2)
+        if message is None:
+            continue
+        kind = message.get_type()
+        if kind == "MISSION_ITEM_REACHED" and (not reached or reached[-1] != message.seq):
+            reached.append(int(message.seq))
+        elif kind == "HEARTBEAT" and message.get_srcSystem() == link.target.system:
+            armed = bool(message.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            disarmed = not armed and last_seq in reached
+        if last_seq in reached and (disarmed or not lands):
+            return True, tuple(reached)
+    return False, tuple(reached)
+
+
+def _estimated_flight_s(plan: PlanResult) -> float:
+    d = plan.scenario.drone
+    climb = 2 * d.altitude_m / 1.0
+    cruise = plan.path.waypoints_length_m / max(d.cruise_speed_m_s, 0.1)
+    corners = 4.0 * len(plan.path.waypoints)
+    holds = plan.scenario.hold_s * len(plan.scenario.goals)
+    rtl = 0.0
+    if plan.scenario.end_action == "rtl":
+        start = np.asarray(plan.path.waypoints[0]) * plan.grid.resolution_m
+        end = np.asarray(plan.path.waypoints[-1]) * plan.grid.resolution_m
+        rtl = float(np.hypot(*(end - start))) / max(d.cruise_speed_m_s, 0.1)
+    return climb + cruise + corners + holds + rtl + 10.0
+
+
+def run_demo(
+    scenario: Scenario,
+    out_dir: str | os.PathLike,
+    *,
+    time_scale: float = 25.0,
+    progress: Callable[[int, int], None] | None = None,
+    check: bool = True,
+) -> DemoReport:
+    """Plan, write, upload to an in-process autopilot, verify, fly, and measure.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    out_dir : path-like
+        Mission files and the figure go here (created when missing).
+    time_scale : float
+        Simulated seconds per real second.
+    progress : callable, optional
+        Upload progress ``(done, total)``.
+    check : bool
+        Call `DemoReport.check` before returning.
+
+    Raises
+    ------
+    planner.PlannerError, missions.MissionError, BridgeError
+        As `plan_scenario` and the transfers; `FlightCheckError` when `check` fails.
+    """
+    plan = plan_scenario(scenario, out_dir, figure=False)
+    comparisons = tuple(compare_mode(scenario, mode, grid=plan.grid)
+                        for mode in scenario.compare_modes if mode != scenario.mode)
+    profile = scenario.profile
+    radii = [item.param2 for item in plan.mission.items
+             if item.command == Command.NAV_WAYPOINT and item.param2 > 0.01]
+    # An operator flying this on ArduPilot sets WPNAV_RADIUS to the safe value the builder
+    # reports (the smallest corner slack); PX4 uses each waypoint's own radius.
+    acceptance = min(radii) if radii else 1.0
+    simulator = FlightSimulator(
+        home=plan.mission.planned_home,
+        params=FlightParams(
+            profile=profile,
+            cruise_speed_m_s=scenario.drone.cruise_speed_m_s,
+            max_speed_m_s=max(scenario.drone.cruise_speed_m_s, 1.0) * 2.0,
+            max_accel_m_s2=scenario.drone.max_accel_m_s2,
+            acceptance_radius_m=acceptance,
+            time_scale=time_scale,
+        ),
+    )
+    link_settings = scenario.link
+    key = load_key(link_settings.signing_key) if link_settings.signing_key else None
+    faults = fault_kwargs(link_settings.loss, link_settings.dup, link_settings.reorder,
+                           link_settings.corrupt, link_settings.latency_ms, link_settings.seed)
+    vehicle = SimulatedVehicle(profile=profile, listen="127.0.0.1:0", vehicle=simulator,
+                       signing_key=key, capacity=link_settings.capacity, faults=faults,
+                       heartbeat_hz=5.0)
+    with vehicle:
+        url = f"udpout:127.0.0.1:{vehicle.port}"
+        with open_link(url, signing_key=key, timeout_s=link_settings.timeout_s) as link:
+            # The firmware is detected from the autopilot's heartbeat, as for a real vehicle.
+            upload = upload_mission(link, plan.mission, verify=True, progress=progress)
+            started = time.monotonic()
+            _command(link, 400, (1.0,))  # MAV_CMD_COMPONENT_ARM_DISARM: arm
+            _command(link, 300, (0.0, 0.0))  # MAV_CMD_MISSION_START: from the current item
+            budget = _estimated_flight_s(plan) * 3.0 / time_scale + 10.0
+            # Judged from the telemetry over the link, as a ground station would.
+            finished, reached = _wait_for_flight(link, plan.mission, timeout_s=budget)
+            wall = time.monotonic() - started
+    trajectory = simulator.trajectory()
+    if len(trajectory) == 0:
+        raise FlightCheckError("the simulated vehicle never flew", reason="unfinished")
+    flown = trajectory_clearance(trajectory, plan.grid, plan.georef, edge=scenario.edge)
+    cells = np.asarray(plan.georef.geodetic_to_cell(trajectory.lat_deg, trajectory.lon_deg))
+    figure = draw_plan(
+        plan.inflated, plan.path, Path(out_dir) / f"{scenario.name}_flight.png", scenario,
+        trajectory_xy=cells.reshape(-1, 2),
+        title=f"{scenario.name}: {scenario.mode} inflation - planned waypoints and flown "
+        f"trajectory (min clearance {flown.min_clearance_m:.2f} m, r = "
+        f"{scenario.drone.radius_m:g} m)",
+    )
+    report = DemoReport(
+        plan=plan,
+        comparisons=comparisons,
+        upload_seconds=upload.seconds,
+        upload_retries=upload.retries,
+        verified=upload.verified,
+        flight_seconds=trajectory.airborne_s,
+        wall_seconds=wall,
+        flown_length_m=trajectory.horizontal_length_m,
+        flown_min_clearance_m=flown.min_clearance_m,
+        max_deviation_m=max_deviation_m(
+            cells, plan.path.waypoints if plan.scenario.end_action != "rtl"
+            else np.vstack([plan.path.waypoints, plan.path.waypoints[:1]]),
+            plan.grid.resolution_m,
+        ),
+        clearance_at_xy=flown.at_xy,
+        finished=finished,
+        reached=reached,
+        figure=figure,
+        profile=profile,
+        faults=faults,
+    )
+    if check:
+        report.check()
+    return report

@@ -1,0 +1,549 @@
+"""Scenario -> inflated grid -> JPS legs -> mission -> files (the ``plan`` subcommand).
+
+Part of `mavlink_bridge.pipeline`; see there.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+import planner
+from missions import (
+    FlightSettings,
+    GeoReference,
+    Mission,
+    MissionFileError,
+    build_mission,
+    plan_legs,
+    write_mission,
+)
+from missions.items import Command
+from missions.scenario import (
+    DroneSettings,
+    GeoSettings,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    resolve_scenario,
+)
+
+# ---------------------------------------------------------------------------------------------
+# Scenarios from files and flags
+
+
+def scenario_from_options(
+    scenario: str | os.PathLike | None = None,
+    *,
+    bundled_default: bool = False,
+    map_path: str | os.PathLike | None = None,
+    resolution_m: float | None = None,
+    start: tuple[int, int] | None = None,
+    goals: list[tuple[int, int]] | None = None,
+    radius_m: float | None = None,
+    safety_margin_m: float | None = None,
+    mode: str | None = None,
+    edge: str | None = None,
+    origin: tuple[float, ...] | None = None,
+    rotation_deg: float | None = None,
+    altitude_m: float | None = None,
+    cruise_speed_m_s: float | None = None,
+    hold_s: float | None = None,
+    firmware: str | None = None,
+    end_action: str | None = None,
+) -> Scenario:
+    """A scenario from a file (or bundled name) with flag overrides, or from flags alone.
+
+    Parameters
+    ----------
+    scenario : path-like or str, optional
+        Scenario YAML, or the name of a bundled scenario (``"warehouse"``).
+    bundled_default : bool
+        With no `scenario`, use the bundled default instead of requiring flags.
+    map_path, start, goals, radius_m, safety_margin_m, ...
+        Override the scenario's values; without a scenario `map_path`, `start`, `goals`,
+        `radius_m` and `safety_margin_m` are required.
+
+    Raises
+    ------
+    ScenarioError
+        A missing required flag, a missing file, or an invalid value (names the key).
+    """
+    if scenario is not None or bundled_default:
+        base = load_scenario(resolve_scenario(scenario))
+    else:
+        missing = [
+            flag
+            for flag, value in (
+                ("--map", map_path),
+                ("--start", start),
+                ("--goal", goals),
+                ("--drone-radius", radius_m),
+                ("--safety-margin", safety_margin_m),
+            )
+            if value is None
+        ]
+        if missing:
+            raise ScenarioError(
+                f"without a scenario file these are required: {', '.join(missing)}"
+            )
+        path = Path(map_path)
+        base = Scenario(
+            name=path.stem,
+            map_path=path.resolve(),
+            start=start,
+            goals=tuple(goals),
+            drone=DroneSettings(radius_m=radius_m),
+        )
+    if map_path is not None:
+        path = Path(map_path).resolve()
+        base = replace(base, map_path=path)
+    if not base.map_path.is_file():
+        raise ScenarioError(f"map file not found: {base.map_path}", key="map")
+    drone = base.drone
+    drone = replace(
+        drone,
+        **{
+            k: v
+            for k, v in (
+                ("radius_m", radius_m),
+                ("safety_margin_m", safety_margin_m),
+                ("altitude_m", altitude_m),
+                ("cruise_speed_m_s", cruise_speed_m_s),
+            )
+            if v is not None
+        },
+    )
+    georef = base.georef
+    if origin is not None:
+        georef = replace(georef, origin_lat_deg=origin[0], origin_lon_deg=origin[1])
+        if len(origin) > 2:
+            georef = replace(georef, home_alt_amsl_m=origin[2])
+    if rotation_deg is not None:
+        georef = replace(georef, rotation_deg=rotation_deg)
+    changes = {
+        k: v
+        for k, v in (
+            ("resolution_m", resolution_m),
+            ("start", start),
+            ("goals", tuple(goals) if goals else None),
+            ("mode", mode),
+            ("edge", edge),
+            ("hold_s", hold_s),
+            ("firmware", firmware),
+            ("end_action", end_action),
+        )
+        if v is not None
+    }
+    return replace(base, drone=drone, georef=georef, **changes)
+
+
+# ---------------------------------------------------------------------------------------------
+# Planning
+
+
+def _grid_path_of_legs(legs: tuple[planner.GridPath, ...]) -> planner.GridPath:
+    """One GridPath for a multi-leg route (for the figure): arrays joined without repeats."""
+    if len(legs) == 1:
+        return legs[0]
+
+    def join(name: str) -> np.ndarray:
+        parts = [np.asarray(getattr(legs[0], name))]
+        parts += [np.asarray(getattr(leg, name))[1:] for leg in legs[1:]]
+        return np.concatenate(parts)
+
+    return replace(
+        legs[0],
+        cells=join("cells"),
+        jump_points=join("jump_points"),
+        waypoints=join("waypoints"),
+        waypoint_clearance_m=join("waypoint_clearance_m"),
+        length_cells=float(sum(leg.length_cells for leg in legs)),
+        length_m=float(sum(leg.length_m for leg in legs)),
+        waypoints_length_m=float(sum(leg.waypoints_length_m for leg in legs)),
+        expansions=int(sum(leg.expansions for leg in legs)),
+        min_clearance_m=float(min(leg.min_clearance_m for leg in legs)),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanResult:
+    """A planned scenario and the files written for it.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    grid : planner.OccupancyGrid
+    drone : planner.DroneSpec
+    inflated : planner.InflatedGrid
+    georef : GeoReference
+    legs : tuple of planner.GridPath
+        One per goal.
+    path : planner.GridPath
+        The legs joined.
+    mission : Mission
+    files : dict
+        ``{"plan": Path, "waypoints": Path, "geojson": Path, "figure": Path}`` (figure absent
+        when not drawn).
+    timings_s : dict
+        Seconds spent loading the map, inflating, planning, building, writing, drawing.
+    rtl_line_clearance_m : float or None
+        For end action RTL: clearance of the straight line from the last goal home, which is
+        what the vehicle flies (unless its RTL altitude clears the obstacles).
+    """
+
+    scenario: Scenario
+    grid: planner.OccupancyGrid
+    drone: planner.DroneSpec
+    inflated: planner.InflatedGrid
+    georef: GeoReference
+    legs: tuple[planner.GridPath, ...]
+    path: planner.GridPath
+    mission: Mission
+    files: dict[str, Path] = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
+    rtl_line_clearance_m: float | None = None
+
+    @property
+    def coefficient_range(self) -> tuple[float, float]:
+        """Smallest and largest inflation coefficient k in force on free cells."""
+        free = ~np.asarray(self.grid.blocked)
+        k = np.asarray(self.inflated.coefficient)[free]
+        if k.size == 0:
+            return (1.0, 1.0)
+        return (float(np.min(k)), float(np.max(k)))
+
+    def as_dict(self) -> dict:
+        """The result as JSON-ready data (what ``missionctl plan --json`` prints)."""
+        s = self.scenario
+        k_low, k_high = self.coefficient_range
+        obstacle_k = np.asarray(self.inflated.obstacle_coefficients, dtype=float)[1:]
+        return {
+            "scenario": s.name,
+            "map": str(s.map_path),
+            "map_size_cells": [self.grid.width, self.grid.height],
+            "resolution_m": self.grid.resolution_m,
+            "mode": s.mode,
+            "edge": s.edge,
+            "drone": {
+                "radius_m": self.drone.radius_m,
+                "safety_margin_m": self.drone.safety_margin_m,
+                "inflation_m": self.drone.inflation_m,
+                "min_coefficient": self.drone.min_coefficient,
+            },
+            "start": list(s.start),
+            "goals": [list(g) for g in s.goals],
+            "cells": len(self.path.cells),
+            "jump_points": len(self.path.jump_points),
+            "waypoints": np.asarray(self.path.waypoints, dtype=float).round(4).tolist(),
+            "waypoint_count": len(self.path.waypoints),
+            "waypoints_wgs84": self._waypoints_wgs84(),
+            "length_m": float(self.path.waypoints_length_m),
+            "grid_length_m": float(self.path.length_m),
+            "min_clearance_m": finite_or_none(self.path.min_clearance_m),
+            "expansions": int(self.path.expansions),
+            "legs_below_radius": int(sum(getattr(leg, "legs_below_radius", 0) for leg in
+                                         self.legs)),
+            "legs": [
+                {
+                    "cells": len(leg.cells),
+                    "waypoints": len(leg.waypoints),
+                    "length_m": float(leg.waypoints_length_m),
+                    "min_clearance_m": finite_or_none(leg.min_clearance_m),
+                }
+                for leg in self.legs
+            ],
+            "coefficients": {
+                "min": k_low,
+                "max": k_high,
+                "obstacles": int(obstacle_k.size),
+                "per_obstacle_min": float(obstacle_k.min()) if obstacle_k.size else None,
+            },
+            "mission": {
+                "firmware": self.mission.firmware,
+                "items": len(self.mission.items),
+                "fence_items": len(self.mission.fence),
+                "notes": list(self.mission.notes),
+            },
+            "rtl_line_clearance_m": finite_or_none(self.rtl_line_clearance_m),
+            "timings_s": {k: round(v, 6) for k, v in self.timings_s.items()},
+            "files": {k: str(v) for k, v in self.files.items()},
+        }
+
+    def _waypoints_wgs84(self) -> list[list[float]]:
+        lat, lon = self.georef.cell_to_geodetic(np.asarray(self.path.waypoints, dtype=float))
+        return [[round(float(a), 8), round(float(b), 8)] for a, b in zip(lat, lon, strict=True)]
+
+    def summary_lines(self) -> list[str]:
+        """A short human report."""
+        s, p = self.scenario, self.path
+        k_low, k_high = self.coefficient_range
+        lines = [
+            f"scenario {s.name}: {self.grid.width} x {self.grid.height} cells of "
+            f"{self.grid.resolution_m:g} m, mode {s.mode}, edge {s.edge}",
+            f"drone r = {self.drone.radius_m:g} m, D = {self.drone.inflation_m:g} m "
+            f"(k >= {self.drone.min_coefficient:.3f}); k in force {k_low:.3f}..{k_high:.3f}",
+            f"route {s.start} -> {' -> '.join(str(g) for g in s.goals)}: {len(p.cells)} cells, "
+            f"{len(p.waypoints)} waypoints, {p.waypoints_length_m:.2f} m, "
+            f"min clearance {p.min_clearance_m:.3f} m",
+            f"mission: {len(self.mission.items)} items for {self.mission.firmware}, "
+            f"{len(self.mission.fence)} fence items",
+        ]
+        below = sum(getattr(leg, "legs_below_radius", 0) for leg in self.legs)
+        if below:
+            lines.append(
+                f"WARNING: {below} flown leg(s) pass closer to an obstacle than the drone radius "
+                "(a grid step cutting a corner that could not be repaired): see the figure"
+            )
+        if self.rtl_line_clearance_m is not None and self.rtl_line_clearance_m < (
+            self.drone.radius_m
+        ):
+            lines.append(
+                f"WARNING: RTL flies straight home; that line passes "
+                f"{self.rtl_line_clearance_m:.2f} m from an obstacle (< radius "
+                f"{self.drone.radius_m:g} m): it is safe only if the RTL altitude clears it"
+            )
+        lines += [f"note: {n}" for n in self.mission.notes]
+        timing = ", ".join(f"{k} {v * 1000:.0f} ms" for k, v in self.timings_s.items())
+        lines.append(f"timings: {timing}")
+        lines += [f"wrote {kind}: {path}" for kind, path in self.files.items()]
+        return lines
+
+
+def finite_or_none(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def georef_for(scenario: Scenario, grid: planner.OccupancyGrid) -> GeoReference:
+    g: GeoSettings = scenario.georef
+    return GeoReference(
+        origin_lat_deg=g.origin_lat_deg,
+        origin_lon_deg=g.origin_lon_deg,
+        resolution_m=grid.resolution_m,
+        map_height_cells=grid.height,
+        rotation_deg=g.rotation_deg,
+        home_alt_amsl_m=g.home_alt_amsl_m,
+    )
+
+
+def ensure_dir(path: Path) -> Path:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MissionFileError(f"cannot create output directory: {exc.strerror}",
+                               path=str(path)) from exc
+    return path
+
+
+def _plan_core(scenario: Scenario, mode: str | None = None, grid=None):
+    """(grid, drone, inflated, legs, timings) for `scenario` in `mode`."""
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    if grid is None:
+        grid = planner.load_map(scenario.map_path, resolution_m=scenario.resolution_m)
+        timings["load"] = time.perf_counter() - t
+    drone = planner.DroneSpec(
+        radius_m=scenario.drone.radius_m, safety_margin_m=scenario.drone.safety_margin_m
+    )
+    t = time.perf_counter()
+    inflated = planner.inflate(grid, drone, mode=mode or scenario.mode, edge=scenario.edge)
+    timings["inflate"] = time.perf_counter() - t
+    t = time.perf_counter()
+    legs = plan_legs(inflated, scenario.start, scenario.goals)
+    timings["plan"] = time.perf_counter() - t
+    return grid, drone, inflated, legs, timings
+
+
+def plan_scenario(scenario: Scenario, out_dir: str | os.PathLike | None, *,
+                  figure: bool = True, trajectory_xy=None) -> PlanResult:
+    """Plan `scenario` and write its mission files (and figure) into `out_dir`.
+
+    Files are named after the scenario: ``NAME.plan``, ``NAME.waypoints``, ``NAME.geojson``,
+    ``NAME.png``. `out_dir` is created when missing; None plans without writing anything.
+
+    Raises
+    ------
+    planner.PlannerError
+        Bad map, unusable start/goal (`EndpointError`), no route (`NoPathError`).
+    missions.MissionError
+        Bad geo-reference or settings, unwritable output.
+    """
+    grid, drone, inflated, legs, timings = _plan_core(scenario)
+    georef = georef_for(scenario, grid)
+    t = time.perf_counter()
+    settings = FlightSettings(
+        cruise_alt_m=scenario.drone.altitude_m,
+        cruise_speed_m_s=scenario.drone.cruise_speed_m_s,
+        firmware=scenario.firmware,
+        end_action=scenario.end_action,
+        hold_s=scenario.hold_s,
+    )
+    mission = build_mission(legs, inflated, georef, drone, settings)
+    if scenario.hold_s > 0 and len(mission.items):
+        mission = _hold_at_final_goal(mission, scenario.hold_s)
+    timings["build"] = time.perf_counter() - t
+    path = _grid_path_of_legs(legs)
+    rtl_clearance = None
+    if scenario.end_action == "rtl":
+        from planner.clearance import segment_clearance_m
+
+        last = np.asarray(path.waypoints[-1], dtype=float)
+        first = np.asarray(path.waypoints[0], dtype=float)
+        rtl_clearance = float(segment_clearance_m(grid, last, first, edge=scenario.edge))
+
+    files: dict[str, Path] = {}
+    if out_dir is None:
+        figure = False
+    else:
+        out = ensure_dir(Path(out_dir))
+        t = time.perf_counter()
+        for kind, suffix in (
+            ("plan", ".plan"), ("waypoints", ".waypoints"), ("geojson", ".geojson")
+        ):
+            target = out / f"{scenario.name}{suffix}"
+            write_mission(mission, target)
+            files[kind] = target
+        timings["write"] = time.perf_counter() - t
+    if figure:
+        t = time.perf_counter()
+        files["figure"] = draw_plan(inflated, path, out / f"{scenario.name}.png", scenario,
+                                trajectory_xy=trajectory_xy)
+        timings["figure"] = time.perf_counter() - t
+    return PlanResult(
+        scenario=scenario,
+        grid=grid,
+        drone=drone,
+        inflated=inflated,
+        georef=georef,
+        legs=legs,
+        path=path,
+        mission=mission,
+        files=files,
+        timings_s=timings,
+        rtl_line_clearance_m=rtl_clearance,
+    )
+
+
+def _hold_at_final_goal(mission: Mission, hold_s: float) -> Mission:
+    """The scenario's hold applies at every goal; the builder holds at intermediate ones."""
+    items = list(mission.items)
+    waypoints = [i for i, item in enumerate(items) if item.command == Command.NAV_WAYPOINT
+                 and not (mission.firmware == "ardupilot" and i == 0)]
+    if not waypoints:
+        return mission
+    last = waypoints[-1]
+    if items[last].param1 == 0:
+        items[last] = replace(items[last], param1=float(hold_s))
+    return replace(mission, items=tuple(items))
+
+
+def draw_plan(inflated, path, out_png: Path, scenario: Scenario, *, trajectory_xy=None,
+          title: str | None = None) -> Path:
+    from planner.plot import plot_plan
+
+    title = title or (
+        f"{scenario.name}: {scenario.mode} inflation, r = {scenario.drone.radius_m:g} m, "
+        f"D = {scenario.drone.radius_m + scenario.drone.safety_margin_m:g} m"
+    )
+    try:
+        plot_plan(inflated, path, out_png, title=title, trajectory=trajectory_xy)
+    except OSError as exc:
+        raise MissionFileError(f"cannot write the figure: {exc.strerror or exc}",
+                               path=str(out_png)) from exc
+    return out_png
+
+
+# ---------------------------------------------------------------------------------------------
+# Mode comparison (the demo's "why uniform fails here")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModeComparison:
+    """How one inflation mode fares on the scenario's route.
+
+    Attributes
+    ----------
+    mode : str
+    ok : bool
+    length_m, min_clearance_m : float or None
+        Of the reduced route, when found.
+    waypoints : int or None
+    cause : str or None
+        `planner.NoPathError.cause` when no route (``safety_margin``, ``drone_too_wide``,
+        ``disconnected``), or ``endpoint`` for an unusable start/goal.
+    message : str or None
+        The planner's explanation.
+    narrowest_passage_m : float or None
+    inflation_m : float
+        D, for comparison with the passage width.
+    """
+
+    mode: str
+    ok: bool
+    inflation_m: float
+    length_m: float | None = None
+    min_clearance_m: float | None = None
+    waypoints: int | None = None
+    cause: str | None = None
+    message: str | None = None
+    narrowest_passage_m: float | None = None
+
+    def as_dict(self) -> dict:
+        return {
+            "mode": self.mode,
+            "ok": self.ok,
+            "length_m": self.length_m,
+            "min_clearance_m": finite_or_none(self.min_clearance_m),
+            "waypoints": self.waypoints,
+            "cause": self.cause,
+            "message": self.message,
+            "narrowest_passage_m": self.narrowest_passage_m,
+            "inflation_m": self.inflation_m,
+        }
+
+    def summary(self) -> str:
+        if self.ok:
+            return (
+                f"{self.mode:>8}: route found, {self.length_m:.2f} m, {self.waypoints} "
+                f"waypoints, min clearance {self.min_clearance_m:.3f} m"
+            )
+        text = f"{self.mode:>8}: NO ROUTE ({self.cause}) - {self.message}"
+        if self.narrowest_passage_m is not None and "narrowest passage" not in (self.message or ""):
+            text += (
+                f" [narrowest passage {self.narrowest_passage_m:.2f} m vs 2D = "
+                f"{2 * self.inflation_m:.2f} m]"
+            )
+        return text
+
+
+def compare_mode(scenario: Scenario, mode: str, grid=None) -> ModeComparison:
+    """Plan `scenario` with inflation `mode` and say how it went (never raises NoPathError)."""
+    inflation = scenario.drone.radius_m + scenario.drone.safety_margin_m
+    try:
+        _, _, _, legs, _ = _plan_core(scenario, mode, grid=grid)
+    except planner.NoPathError as exc:
+        return ModeComparison(
+            mode=mode,
+            ok=False,
+            inflation_m=inflation,
+            cause=exc.cause,
+            message=" ".join(str(exc).split()),
+            narrowest_passage_m=exc.narrowest_passage_m,
+        )
+    except planner.EndpointError as exc:
+        return ModeComparison(mode=mode, ok=False, inflation_m=inflation, cause="endpoint",
+                              message=" ".join(str(exc).split()))
+    path = _grid_path_of_legs(legs)
+    return ModeComparison(
+        mode=mode,
+        ok=True,
+        inflation_m=inflation,
+        length_m=float(path.waypoints_length_m),
+        min_clearance_m=float(path.min_clearance_m),
+        waypoints=len(path.waypoints),
+    )

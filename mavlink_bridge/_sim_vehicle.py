@@ -1,0 +1,256 @@
+"""A loopback autopilot with a simulated flight, behind a fault relay when asked (``sim``).
+
+Part of `mavlink_bridge.pipeline`; see there.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import planner
+from mavlink_bridge._plan_files import georef_for
+from mavlink_bridge.errors import (
+    BridgeValueError,
+    LinkError,
+)
+from mavlink_bridge.flight import FlightParams, FlightSimulator
+from mavlink_bridge.signing import load_key
+from missions import (
+    HomePosition,
+)
+from missions.scenario import (
+    GeoSettings,
+    Scenario,
+    load_scenario,
+    resolve_scenario,
+)
+
+# ---------------------------------------------------------------------------------------------
+# The simulated vehicle
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulatorOptions:
+    """What ``missionctl sim`` runs (see the CLI help for each field).
+
+    The link fields (`profile`, the faults, `seed`, `signing_key`, `capacity`) left None
+    come from the ``link`` section of the scenario given as `scenario_or_map`, else from the
+    defaults (px4, no faults, seed 0, unsigned, the profile's capacity).
+    """
+
+    listen: str = "127.0.0.1:14550"
+    profile: str | None = None
+    loss: float | None = None
+    dup: float | None = None
+    reorder: float | None = None
+    corrupt: float | None = None
+    latency_ms: float | None = None
+    seed: int | None = None
+    signing_key: str | bytes | None = None
+    capacity: int | None = None
+    scenario_or_map: str | None = None
+    time_scale: float = 1.0
+    cruise_speed_m_s: float = 5.0
+    max_accel_m_s2: float = 3.0
+
+    def resolved(self, scenario: Scenario | None) -> SimulatorOptions:
+        """These options with every None filled from `scenario` (if any) or the default."""
+        from_file = scenario is not None and scenario.source is not None
+        link = scenario.link if from_file else None
+        values = {}
+        for name, default in (("loss", 0.0), ("dup", 0.0), ("reorder", 0.0), ("corrupt", 0.0),
+                              ("latency_ms", 0.0), ("seed", 0), ("signing_key", None),
+                              ("capacity", None)):
+            mine = getattr(self, name)
+            values[name] = mine if mine is not None else (
+                getattr(link, name) if link is not None else default
+            )
+        profile = self.profile or (scenario.profile if from_file else "px4")
+        return replace(self, profile=profile, **values)
+
+    @property
+    def has_faults(self) -> bool:
+        return any(v for v in (self.loss, self.dup, self.reorder, self.corrupt,
+                               self.latency_ms))
+
+
+def split_listen(listen: str) -> tuple[str, int]:
+    """``"HOST:PORT"`` -> ``(host, port)``; port 0 means any free port.
+
+    Raises
+    ------
+    BridgeValueError
+        Not HOST:PORT with a port in 0..65535.
+    """
+    host, sep, port = listen.rpartition(":")
+    if not sep or not host:
+        raise BridgeValueError(f"listen address must be HOST:PORT, got {listen!r}")
+    try:
+        number = int(port)
+    except ValueError:
+        raise BridgeValueError(f"listen port must be a number, got {port!r}") from None
+    if not 0 <= number <= 65535:
+        raise BridgeValueError(f"listen port {number} is outside 0..65535")
+    return host, number
+
+
+def _sim_home(scenario_or_map: str | None) -> tuple[HomePosition, Scenario | None]:
+    """Home for the simulated vehicle: a scenario's start cell, or a map's centre cell."""
+    if scenario_or_map is None:
+        defaults = GeoSettings()
+        return HomePosition(lat_deg=defaults.origin_lat_deg, lon_deg=defaults.origin_lon_deg,
+                            alt_amsl_m=defaults.home_alt_amsl_m), None
+    path = Path(scenario_or_map)
+    if path.suffix.lower() in (".yaml", ".yml") and not _looks_like_ros_map(path):
+        scenario = load_scenario(resolve_scenario(path))
+        grid = planner.load_map(scenario.map_path, resolution_m=scenario.resolution_m)
+        cell = scenario.start
+    elif path.is_file():
+        grid = planner.load_map(path)
+        scenario = Scenario(name=path.stem, map_path=path.resolve(),
+                            start=(grid.width // 2, grid.height // 2),
+                            goals=((grid.width // 2, grid.height // 2),))
+        cell = scenario.start
+    else:
+        scenario = load_scenario(resolve_scenario(scenario_or_map))
+        grid = planner.load_map(scenario.map_path, resolution_m=scenario.resolution_m)
+        cell = scenario.start
+    georef = georef_for(scenario, grid)
+    lat, lon = georef.cell_to_geodetic([cell])
+    return HomePosition(lat_deg=float(lat[0]), lon_deg=float(lon[0]),
+                        alt_amsl_m=scenario.georef.home_alt_amsl_m), scenario
+
+
+def _looks_like_ros_map(path: Path) -> bool:
+    try:
+        head = path.read_text(encoding="utf-8", errors="replace")[:4096]
+    except OSError:
+        return False
+    return "image:" in head and "resolution:" in head
+
+
+class SimulatedVehicle:
+    """A loopback autopilot with a flight simulator, optionally behind a fault relay."""
+
+    def __init__(self, *, profile: str, listen: str, vehicle: FlightSimulator,
+                 signing_key: bytes | None, capacity: int | None, faults: dict | None,
+                 heartbeat_hz: float = 1.0) -> None:
+        from mavlink_bridge.loopback import LoopbackAutopilot
+
+        host, port = split_listen(listen)
+        self._relay = None
+        inner = f"{host}:{port}" if not faults else "127.0.0.1:0"
+        self.autopilot = LoopbackAutopilot(
+            profile,
+            inner,
+            vehicle=vehicle,
+            signing_key=signing_key,
+            capacity=capacity,
+            heartbeat_hz=heartbeat_hz,
+        )
+        self._faults = faults
+        self._listen = (host, port)
+
+    def start(self) -> None:
+        host, port = self._listen
+        try:
+            self.autopilot.start()
+            if self._faults:
+                from mavlink_bridge.relay import FaultyRelay
+
+                self._relay = FaultyRelay(
+                    listen=f"{host}:{port}",
+                    forward_to=f"127.0.0.1:{self.autopilot.port}",
+                    **self._faults,
+                )
+                self._relay.start()
+        except OSError as exc:
+            # The one boundary where socket errors become ours: a busy port, a bad address.
+            self.stop()
+            raise LinkError(f"cannot listen on udp {host}:{port}: {exc.strerror or exc}",
+                            url=f"udpin:{host}:{port}") from exc
+
+    @property
+    def port(self) -> int:
+        return self._relay.port if self._relay is not None else self.autopilot.port
+
+    @property
+    def host(self) -> str:
+        return self._listen[0]
+
+    def stop(self) -> None:
+        if self._relay is not None:
+            self._relay.stop()
+            self._relay = None
+        self.autopilot.stop()
+
+    def __enter__(self) -> SimulatedVehicle:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def fault_kwargs(loss, dup, reorder, corrupt, latency_ms, seed) -> dict | None:
+    if not any(v > 0 for v in (loss, dup, reorder, corrupt, latency_ms)):
+        return None
+    return {
+        "loss": loss,
+        "dup": dup,
+        "reorder": reorder,
+        "corrupt": corrupt,
+        "delay_ms": latency_ms,
+        "seed": seed,
+    }
+
+
+def run_simulator(
+    options: SimulatorOptions,
+    *,
+    stop: threading.Event,
+    on_ready: Callable[[str], None] | None = None,
+) -> None:
+    """Run a loopback autopilot with a simulated vehicle until `stop` is set.
+
+    `on_ready` receives one line saying where it listens (with the real port when the
+    requested one was 0), once it answers.
+    """
+    home, scenario = _sim_home(options.scenario_or_map)
+    options = options.resolved(scenario)
+    drone = scenario.drone if scenario is not None and scenario.source is not None else None
+    simulator = FlightSimulator(
+        home=home,
+        params=FlightParams(
+            profile=options.profile,
+            cruise_speed_m_s=drone.cruise_speed_m_s if drone else options.cruise_speed_m_s,
+            max_accel_m_s2=drone.max_accel_m_s2 if drone else options.max_accel_m_s2,
+            time_scale=options.time_scale,
+        ),
+    )
+    key = load_key(options.signing_key) if options.signing_key is not None else None
+    faults = fault_kwargs(options.loss, options.dup, options.reorder, options.corrupt,
+                           options.latency_ms, options.seed)
+    vehicle = SimulatedVehicle(profile=options.profile, listen=options.listen, vehicle=simulator,
+                       signing_key=key, capacity=options.capacity, faults=faults)
+    with vehicle:
+        if on_ready is not None:
+            extras = []
+            if faults:
+                extras.append(
+                    "faults " + ", ".join(f"{k}={v:g}" for k, v in faults.items() if v)
+                )
+            if key is not None:
+                extras.append("signing required")
+            suffix = f" ({'; '.join(extras)})" if extras else ""
+            on_ready(
+                f"missionctl sim: {options.profile} autopilot listening on udp "
+                f"{vehicle.host}:{vehicle.port}, home {home.lat_deg:.7f}, {home.lon_deg:.7f}"
+                f"{suffix}; connect with udpout:{vehicle.host}:{vehicle.port}"
+            )
+        # Wake up regularly: signal handlers run in the main thread between waits.
+        while not stop.wait(0.2):
+            pass

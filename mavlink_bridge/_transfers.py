@@ -1,0 +1,235 @@
+"""Mission transfers from files and scenarios (the ``upload`` / ``download`` / ``clear``
+subcommands).
+
+Part of `mavlink_bridge.pipeline`; see there.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mavlink_bridge._plan_files import ensure_dir, plan_scenario
+from mavlink_bridge.client import clear_mission, download_mission, upload_mission
+from mavlink_bridge.link import connect
+from mavlink_bridge.signing import SigningConfig, load_key
+from missions import (
+    FORMATS,
+    MissionFileError,
+    read_mission,
+    write_mission,
+)
+from missions.scenario import (
+    load_scenario,
+)
+
+_MISSION_TYPES = (0, 1, 2)  # mission, fence, rally: what a download fetches
+
+# ---------------------------------------------------------------------------------------------
+# Transfers
+
+
+@dataclass(frozen=True, kw_only=True)
+class TransferReport:
+    """What an upload / download / clear did (``missionctl ... --json`` prints `as_dict`)."""
+
+    operation: str
+    url: str
+    firmware: str | None
+    items: int
+    retries: int
+    seconds: float
+    verified: bool | None = None
+    file: str | None = None
+    per_type: dict[str, int] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict:
+        return {
+            "operation": self.operation,
+            "url": self.url,
+            "firmware": self.firmware,
+            "items": self.items,
+            "per_type": dict(self.per_type),
+            "retries": self.retries,
+            "seconds": round(self.seconds, 6),
+            "verified": self.verified,
+            "file": self.file,
+            "notes": list(self.notes),
+        }
+
+    def summary_lines(self) -> list[str]:
+        what = {"upload": "uploaded", "download": "downloaded", "clear": "cleared"}[self.operation]
+        parts = ", ".join(f"{n} {k}" for k, n in self.per_type.items() if n) or "0 items"
+        line = (
+            f"{what} {parts} ({self.firmware or 'unknown'} vehicle at {self.url}) in "
+            f"{self.seconds:.2f} s, {self.retries} retries"
+        )
+        if self.operation == "clear":
+            line = f"cleared all missions at {self.url} in {self.seconds:.2f} s"
+        lines = [line]
+        if self.verified is not None:
+            lines.append(
+                "verified: read back equal, item for item" if self.verified
+                else "not verified (--no-verify)"
+            )
+        if self.file:
+            lines.append(f"{'from' if self.operation == 'upload' else 'wrote'} {self.file}")
+        return lines
+
+
+def _signing(signing_key: str | bytes | None) -> SigningConfig | None:
+    if signing_key is None:
+        return None
+    return SigningConfig(key=load_key(signing_key))
+
+
+def open_link(connect_url: str, *, signing_key=None, timeout_s: float = 10.0,
+               target_system: int | None = None, baud: int = 57600):
+    return connect(
+        connect_url,
+        target_system=target_system,
+        baud=baud,
+        heartbeat_timeout_s=timeout_s,
+        signing=_signing(signing_key),
+    )
+
+
+def _type_name(mission_type: int) -> str:
+    return {0: "mission", 1: "fence", 2: "rally"}.get(mission_type, str(mission_type))
+
+
+def _is_scenario(path: Path) -> bool:
+    return path.suffix.lower() in (".yaml", ".yml")
+
+
+def upload_file(
+    path: str | os.PathLike,
+    *,
+    connect: str | None = None,
+    signing_key: str | bytes | None = None,
+    verify: bool = True,
+    firmware: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    timeout_s: float | None = None,
+    target_system: int | None = None,
+    baud: int = 57600,
+) -> TransferReport:
+    """Upload a mission file, or a scenario's planned mission, verifying by readback.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``.plan`` / ``.waypoints`` / ``.geojson`` mission, or a scenario ``.yaml``: it is
+        planned in memory and its ``link`` section gives the connection, signing key and
+        heartbeat timeout (the arguments here override them).
+    connect : str, optional
+        pymavlink connection string; required for a mission file.
+    timeout_s : float, optional
+        Heartbeat timeout (default: the scenario's ``link.timeout_s``, else 10 s).
+
+    Raises
+    ------
+    missions.MissionError
+        The file is missing or malformed; no `connect` for a mission file.
+    planner.PlannerError
+        A scenario that cannot be planned.
+    BridgeError
+        No heartbeat within `timeout_s` (`LinkError`), a rejection, a timeout, a readback
+        mismatch (`VerificationError`).
+    """
+    path = Path(path)
+    if _is_scenario(path):
+        scenario = load_scenario(path)
+        mission = plan_scenario(scenario, None).mission
+        link = scenario.link
+        connect = connect or link.connect
+        signing_key = signing_key if signing_key is not None else link.signing_key
+        timeout_s = timeout_s if timeout_s is not None else link.timeout_s
+    else:
+        if connect is None:
+            raise MissionFileError(
+                "--connect is required to upload a mission file (a scenario file carries "
+                "its own link.connect)",
+                path=str(path),
+            )
+        mission = read_mission(path)
+    timeout_s = 10.0 if timeout_s is None else timeout_s
+    with open_link(connect, signing_key=signing_key, timeout_s=timeout_s,
+                    target_system=target_system, baud=baud) as link:
+        result = upload_mission(link, mission, verify=verify, progress=progress,
+                                firmware=firmware)
+    return TransferReport(
+        operation="upload",
+        url=connect,
+        firmware=result.firmware,
+        items=result.items,
+        retries=result.retries,
+        seconds=result.seconds,
+        verified=result.verified,
+        file=str(path),
+        per_type={_type_name(t.mission_type): t.count for t in result.transfers},
+        notes=tuple(mission.notes),
+    )
+
+
+def download_to_file(
+    out: str | os.PathLike,
+    *,
+    connect: str,
+    signing_key: str | bytes | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    timeout_s: float | None = 10.0,
+    target_system: int | None = None,
+    baud: int = 57600,
+) -> TransferReport:
+    """Download the vehicle's mission, fence and rally and write them to `out` (by extension)."""
+    out = Path(out)
+    if out.suffix.lower() not in FORMATS:
+        # Checked before talking to the vehicle, so a typo costs nothing.
+        raise MissionFileError(
+            f"unknown mission file extension {out.suffix!r}; use one of "
+            f"{', '.join(sorted(FORMATS))}",
+            path=str(out),
+        )
+    if out.parent != Path() and not out.parent.exists():
+        ensure_dir(out.parent)
+    with open_link(connect, signing_key=signing_key, timeout_s=timeout_s or 10.0,
+                    target_system=target_system, baud=baud) as link:
+        result = download_mission(link, _MISSION_TYPES, progress=progress)
+    write_mission(result.mission, out)
+    return TransferReport(
+        operation="download",
+        url=connect,
+        firmware=result.firmware,
+        items=sum(t.count for t in result.transfers),
+        retries=result.retries,
+        seconds=result.seconds,
+        file=str(out),
+        per_type={_type_name(t.mission_type): t.count for t in result.transfers},
+    )
+
+
+def clear_vehicle(
+    *,
+    connect: str,
+    signing_key: str | bytes | None = None,
+    timeout_s: float | None = 10.0,
+    target_system: int | None = None,
+    baud: int = 57600,
+) -> TransferReport:
+    """Clear every mission type on the vehicle (MISSION_CLEAR_ALL, mission_type 255)."""
+    with open_link(connect, signing_key=signing_key, timeout_s=timeout_s or 10.0,
+                    target_system=target_system, baud=baud) as link:
+        firmware = link.vehicle.firmware if link.vehicle is not None else None
+        result = clear_mission(link, 255, firmware=firmware or "px4")
+    return TransferReport(
+        operation="clear",
+        url=connect,
+        firmware=firmware,
+        items=0,
+        retries=result.retries,
+        seconds=result.seconds,
+    )
