@@ -4,6 +4,7 @@ Public API: `load_map`, `DroneSpec`, `OccupancyGrid`, `inflate`, `InflatedGrid`,
 `GridPath` and the errors of `planner.errors`.
 """
 
+from planner.astar import astar_search
 from planner.clearance import (
     point_clearance_m,
     polyline_clearance_m,
@@ -21,7 +22,9 @@ from planner.errors import (
 )
 from planner.grid import DroneSpec, OccupancyGrid
 from planner.inflation import MODES, InflatedGrid, inflate
+from planner.jps import JumpPointSearch, SearchResult, jps_search
 from planner.maps import load_map
+from planner.movingai import Scenario, read_movingai_map, read_scenarios
 from planner.path import GridPath
 from planner.planning import plan_path
 from planner.plot import plot_plan
@@ -35,19 +38,26 @@ __all__ = [
     "EndpointError",
     "GridPath",
     "InflatedGrid",
+    "JumpPointSearch",
     "MapFormatError",
     "MapTooLargeError",
     "NoPathError",
     "OccupancyGrid",
     "PlannerError",
     "Reduction",
+    "Scenario",
+    "SearchResult",
+    "astar_search",
     "clearance_field",
     "inflate",
+    "jps_search",
     "load_map",
     "plan_path",
     "plot_plan",
     "point_clearance_m",
     "polyline_clearance_m",
+    "read_movingai_map",
+    "read_scenarios",
     "reduce_path",
     "reduce_waypoints",
     "segment_clearance_m",
