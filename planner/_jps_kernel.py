@@ -33,12 +33,13 @@ the variant Warthog and jps3d use):
 - arriving by a diagonal step there are no forced neighbours (both orthogonal cells behind
   ``n`` were free, so every other neighbour is reached at least as cheaply without ``n``);
   the successors are the diagonal and its two straight components;
-- the straight jump stops at the goal or at a cell with a forced side; the diagonal jump
-  stops at the goal or at a cell from which either straight component jump finds a jump
-  point.
+- the straight jump stops at the goal or at a cell with a forced side; on a diagonal ray
+  the cells from which either straight component jump finds a jump point are (classic JPS)
+  the diagonal jump points.
 
-Diagonal jumps prune intermediate jump points (see `_scan_diagonal`): the straight jump
-points seen from a diagonal ray become successors of the node the ray started from.
+Those diagonal jump points are pruned as intermediate (see `_scan_diagonal`): the ray runs
+on to its end, and the straight jump points seen from it become successors of the node the
+ray started from, linked by a diagonal-then-straight route of octile length.
 
 All jumps are loops, never recursion, so a 20 000-cell corridor costs no stack.
 
@@ -52,8 +53,9 @@ along its direction (the forced-side test only looks at the cell behind, which i
 ray), a diagonal table from the straight ones (a diagonal cell is a jump point when either
 straight component is). The goal is handled at query time: it can only end a straight jump if
 it lies on the ray within reach, and a diagonal jump only at the (at most two) cells sharing
-its row or column, so every jump is O(1) and the search expands exactly the nodes the online
-scan would.
+its row or column, so a straight jump is O(1), a diagonal ray costs O(1) per table stop, and
+the search offers the same successors in the same order as the online scan: same expansions,
+same path.
 """
 
 from __future__ import annotations

@@ -40,8 +40,10 @@ class SearchResult:
         Every cell ``(x, y)`` from start to goal inclusive; consecutive cells are
         8-neighbours and no diagonal step cuts a corner. Read-only.
     jump_points : ndarray of int64, shape (M, 2)
-        The jump points on the route, start and goal included (for A*, the turning points
-        of `cells`). Read-only.
+        The route's jump points in order, start and goal included: the nodes the search
+        chained together, plus the corner of each diagonal-then-straight link that
+        intermediate pruning creates. Consecutive jump points are joined by one straight or
+        diagonal ray of `cells`. (For A*: the turning points of `cells`.) Read-only.
     length_cells : float
         Octile length of `cells` (straight step 1, diagonal step sqrt 2).
     expansions : int
@@ -55,8 +57,8 @@ class SearchResult:
 
 
 def _result(expansions: int, length: float, jump_points: np.ndarray, cells: np.ndarray):
-    cells.flags.writeable = False
-    jump_points.flags.writeable = False
+    cells.setflags(write=False)
+    jump_points.setflags(write=False)
     return SearchResult(
         cells=cells, jump_points=jump_points, length_cells=length, expansions=expansions
     )

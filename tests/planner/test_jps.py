@@ -45,6 +45,10 @@ def assert_legal_path(traversable, result: SearchResult, start, goal) -> None:
     index = {tuple(c): i for i, c in enumerate(cells.tolist())}
     order = [index[tuple(p)] for p in jp.tolist()]
     assert order == sorted(order)
+    # Consecutive jump points are joined by one straight or diagonal ray of cells.
+    legs = np.abs(np.diff(jp, axis=0))
+    assert ((legs[:, 0] == 0) | (legs[:, 1] == 0) | (legs[:, 0] == legs[:, 1])).all()
+    assert (np.diff(order) == legs.max(axis=1, initial=0)).all()
 
 
 # --- benchmark optimality ----------------------------------------------------------------
