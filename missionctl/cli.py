@@ -278,8 +278,19 @@ def _build_parser() -> _Parser:
 # -- output -----------------------------------------------------------------------------------
 
 
+def _json_safe(obj):
+    """JSON has no NaN or infinity: they become null (e.g. the clearance of an empty map)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
 def _print_json(obj) -> None:
-    print(json.dumps(obj, indent=2, sort_keys=False, allow_nan=False, default=str))
+    print(json.dumps(_json_safe(obj), indent=2, allow_nan=False, default=str))
 
 
 class _Progress:

@@ -140,6 +140,17 @@ def test_plan_json_is_one_object_with_the_documented_keys(capsys, room, tmp_path
     assert {"load", "inflate", "plan", "build", "write"} <= set(data["timings_s"])
 
 
+def test_plan_json_on_an_empty_map_reports_infinite_clearance_as_null(capsys, tmp_path):
+    map_path = write_map(tmp_path, "......\n......\n......\n", name="empty.map")
+    code, out, err = run(capsys, "plan", "--map", str(map_path), "--start", "0,0", "--goal",
+                         "5,2", "--drone-radius", "0.3", "--safety-margin", "0.2", "--out",
+                         str(tmp_path / "o"), "--json", "--no-figure")
+    assert code == 0, err
+    data = json.loads(out)  # strict JSON: no Infinity / NaN tokens
+    assert data["min_clearance_m"] is None
+    assert "Infinity" not in out and "NaN" not in out
+
+
 def test_plan_from_flags_only(capsys, tmp_path):
     map_path = write_map(tmp_path, ROOM)
     code, out, err = run(
