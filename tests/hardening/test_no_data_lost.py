@@ -87,7 +87,7 @@ def test_a_failure_after_the_temp_file_is_written_keeps_the_old_file(tmp_path, m
     assert target.read_bytes() == before
     assert leftovers(tmp_path) == []
     monkeypatch.undo()
-    assert read_mission(target).items == mission(0).items  # still the complete old mission
+    assert read_mission(target, firmware="px4").items == mission(0).items  # the whole old one
 
 
 def test_an_interrupt_mid_write_keeps_the_old_file_and_removes_the_temp(tmp_path, monkeypatch):
