@@ -160,12 +160,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=2024)
     parser.add_argument("--quick", action="store_true", help="tiny run for CI")
     parser.add_argument("--target", action="store_true", help="100 x 100 items at 20 %% loss")
+    parser.add_argument("--target-trials", type=int, default=100)
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     if args.quick:
         sizes, losses, trials = [10], [0.0, 0.2], 2
     elif args.target:
-        sizes, losses, trials = [100], [0.2], 100
+        sizes, losses, trials = [100], [0.2], args.target_trials
     else:
         sizes, losses, trials = args.sizes, args.losses, args.trials
     scale = 0.1 if args.timing == "fast" else 1.0
@@ -181,7 +182,9 @@ def main(argv: list[str] | None = None) -> int:
                     f"{profile} {n_items} items {loss:.0%}: {r['successes']}/{trials} ok, "
                     f"{r['false_successes']} false, {r['failures']}\n"
                 )
-    name = "loss_target" if args.target else "loss_sweep"
+    name = ("loss_target" if args.target else "loss_sweep") + (
+        "_spec" if args.timing == "spec" else ""
+    )
     note = (
         f"{trials} seeded trials per row; loss per direction plus 5 % duplication and 5 % "
         f"reordering both ways; timing '{args.timing}' (all timeouts x{scale:g}); success = "
