@@ -170,7 +170,12 @@ class Scenario:
 
 
 def _cell(value: Any) -> tuple[int, int]:
-    x, y = value
+    try:
+        x, y = value
+        if isinstance(x, bool) or isinstance(y, bool) or int(x) != x or int(y) != y:
+            raise ValueError
+    except (TypeError, ValueError):
+        raise ScenarioError(f"a cell is [x, y] (two integers), got {value!r}") from None
     return (int(x), int(y))
 
 

@@ -186,6 +186,12 @@ def test_scenario_built_in_code_is_validated_like_a_file(tmp_path):
     assert info.value.key == "firmware"
 
 
+@pytest.mark.parametrize("cell", [(1, 2, 3), (1.5, 2), "ab", None])
+def test_scenario_built_in_code_rejects_bad_cells(tmp_path, cell):
+    with pytest.raises(ScenarioError, match=r"\[x, y\]"):
+        Scenario(name="x", map_path=tmp_path / "m.map", start=cell, goals=[(1, 1)])
+
+
 def test_every_schema_property_has_a_description():
     def walk(node, path):
         for key, sub in node.get("properties", {}).items():
