@@ -13,6 +13,7 @@ SITL 5760), ``tcpin:HOST:PORT``, or a serial device (``/dev/ttyUSB0``, ``COM3``)
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import math
 import re
@@ -145,6 +146,9 @@ class MavlinkLink:
             apply_signing(connection, signing)
         self.vehicle: VehicleInfo | None = None
         self.target: Target | None = None
+        # UDP: every datagram is parsed on its own (see `_recv_udp`).
+        self._udp = isinstance(connection, mavutil.mavudp)
+        self._pending: collections.deque = collections.deque()
 
     @classmethod
     def open(
@@ -191,7 +195,7 @@ class MavlinkLink:
         deadline = time.monotonic() + max(0.0, timeout_s)
         while True:
             try:
-                message = self._conn.recv_msg()
+                message = self._recv_udp() if self._udp else self._conn.recv_msg()
             except OSError as exc:
                 raise LinkError(f"{self.url}: receive failed: {exc}", url=self.url) from exc
             if message is not None:
@@ -204,6 +208,35 @@ class MavlinkLink:
             if remaining <= 0:
                 return None
             self._conn.select(min(remaining, 0.05))
+
+    def _recv_udp(self):
+        """The next message of the received datagrams, or None when none is waiting.
+
+        pymavlink's stream parser carries a partial frame over into the next datagram, so one
+        truncated or corrupt datagram (noise, a fuzzer, a flipped length byte) swallowed the
+        genuine datagram after it. A MAVLink frame never spans UDP datagrams: each one is
+        parsed whole and a frame it leaves unfinished is dropped.
+        """
+        conn = self._conn
+        while not self._pending:
+            data = conn.recv()
+            if not data:
+                return None
+            if conn.first_byte:
+                conn.auto_mavlink_version(data)
+            mav = conn.mav
+            try:
+                messages = mav.parse_buffer(data) or []
+            except mavlink.MAVError:  # robust parsing reports most errors as BAD_DATA
+                messages = []
+            if mav.buf_len() > 0:
+                mav.buf = bytearray()
+                mav.buf_index = 0
+                mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+            for message in messages:
+                conn.post_message(message)
+            self._pending.extend(messages)
+        return self._pending.popleft()
 
     # -- our heartbeat ----------------------------------------------------------------------
 
