@@ -239,3 +239,26 @@ def test_frames_are_well_formed_where_they_claim_to_be():
     decoded = parser.parse_buffer(good)
     assert [m.get_type() for m in decoded] == ["MISSION_COUNT"] and decoded[0].count == 3
     assert [m.get_type() for m in parser.parse_buffer(bad)] == ["BAD_DATA"]
+
+
+def test_a_truncated_datagram_does_not_swallow_the_next_one_at_our_client():
+    """UDP datagrams are parsed one by one: a frame cut short (or a header with a lying length)
+    is dropped with its datagram instead of eating the genuine datagram after it."""
+    from mavlink_bridge.link import MavlinkLink
+
+    link = MavlinkLink.open("udpin:127.0.0.1:0")
+    port = link._conn.port.getsockname()[1]
+    sender = fm.Injector(port, lambda: None, interval_s=0, limit=0)
+    vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    heartbeat = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3).pack(vehicle)
+    try:
+        for cut in range(1, len(heartbeat)):
+            sender._send("truncated", heartbeat[:cut])
+            sender._send("genuine", heartbeat + heartbeat)  # two frames in one datagram
+        got = 0
+        while (message := link.recv(0.5)) is not None:
+            got += message.get_type() == "HEARTBEAT"
+    finally:
+        sender.stop()
+        link.close()
+    assert got == 2 * (len(heartbeat) - 1)
