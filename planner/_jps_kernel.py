@@ -116,7 +116,7 @@ def _octile(a: int, b: int, stride: int) -> float:
 # Short rays, the common case on cluttered maps, are cheaper cell by cell, so a jump takes
 # a few scalar steps before switching to words.
 
-SCALAR_STEPS = 8
+SCALAR_STEPS = 4
 _ONE = np.uint64(1)
 _ZERO = np.uint64(0)
 
