@@ -69,23 +69,24 @@ def timed_run(argv: list[str]) -> tuple[float, float, dict]:
     return wall, cpu, json.loads(done.stdout)
 
 
-def import_breakdown(argv: list[str], top: int = 15) -> list[tuple[str, float]]:
-    """The slowest imports (cumulative microseconds -> seconds) of one run."""
+def import_breakdown(argv: list[str], top: int = 12) -> list[tuple[str, float]]:
+    """Import self time summed per distribution (``scipy.special``, ``numba``, ...), slowest
+    first: which dependency the start-up time goes to, whoever imports it."""
     done = subprocess.run([argv[0], "-X", "importtime", *argv[1:]], capture_output=True,
                           text=True, cwd=REPO, check=False)
-    rows = []
+    totals: dict[str, float] = {}
     for line in done.stderr.splitlines():
         if not line.startswith("import time:"):
             continue
         parts = line[len("import time:"):].split("|")
-        if len(parts) != 3 or not parts[1].strip().isdigit():
+        if len(parts) != 3 or not parts[0].strip().isdigit():
             continue  # the header line
-        name = parts[2].rstrip()
-        # Nesting shows as indentation of the name: one space marks a top-level import.
-        depth = len(name) - len(name.lstrip())
-        if depth <= 1:
-            rows.append((name.strip(), int(parts[1]) / 1e6))
-    return sorted(rows, key=lambda r: -r[1])[:top]
+        name = parts[2].strip()
+        # scipy's cost is in its subpackages (special via ndimage, spatial, linalg): keep two
+        # levels for it, one for everything else.
+        key = ".".join(name.split(".")[:2]) if name.startswith("scipy.") else name.split(".")[0]
+        totals[key] = totals.get(key, 0.0) + int(parts[0]) / 1e6
+    return sorted(totals.items(), key=lambda r: -r[1])[:top]
 
 
 def main() -> int:
@@ -153,7 +154,8 @@ def main() -> int:
             f"{r['load_average'][0]} | {stages} |"
         )
     if breakdown:
-        lines += ["", "Slowest imports (cumulative, `python -X importtime`):", ""]
+        lines += ["", "Import self time per package (`python -X importtime`, one run with figure):",
+                  ""]
         lines += [f"- `{name}`: {seconds:.3f} s" for name, seconds in breakdown]
     (args.out / "bench_cli.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
