@@ -436,14 +436,15 @@ def _timings(profile: str) -> VehicleTimings:
     # The firmware's own re-request interval, a shorter give-up so a trial that the hostile
     # sender derailed does not hold the next one for 5-8 s.
     interval = 0.25 if profile == "px4" else 1.0
-    return VehicleTimings(request_interval_s=interval, transfer_timeout_s=1.5)
+    return VehicleTimings(request_interval_s=interval, transfer_timeout_s=3.0)
 
 
-_CLIENT = TransferConfig(timeout_s=0.5, item_timeout_s=0.25, max_retries=5,
+# Spec-like patience (a loaded CI machine must not turn noise into timeouts), shorter grace.
+_CLIENT = TransferConfig(timeout_s=1.0, item_timeout_s=0.25, max_retries=5,
                          statustext_grace_s=0.1, not_ready_timeout_s=1.0)
 
 
-def _wait_idle(vehicle: LoopbackAutopilot, limit_s: float = 5.0) -> None:
+def _wait_idle(vehicle: LoopbackAutopilot, limit_s: float = 6.0) -> None:
     deadline = time.monotonic() + limit_s
     while vehicle.busy and time.monotonic() < deadline:
         time.sleep(0.01)
