@@ -561,6 +561,8 @@ def run_case(case: Case, seed: int) -> dict:
             monitor.stop()
             after = vehicle.counters()
             client_counts = {k: v - client_before[k] for k, v in _client_counts(link).items()}
+            beat = link._heartbeat_thread
+            client_alive = beat is not None and beat.is_alive()
         alive = _alive(vehicle)
         works = alive and _still_works(vehicle, case.signed)
         alive_after = _alive(vehicle)
@@ -584,6 +586,7 @@ def run_case(case: Case, seed: int) -> dict:
         "client_crashes": outcomes.get("crash", 0),
         "false_successes": outcomes.get("false_success", 0),
         "vehicle_alive": alive and alive_after,
+        "client_heartbeat_alive": client_alive,
         "vehicle_still_works": works,
         "store_samples": monitor.samples,
         "store_problems": monitor.problems,
@@ -618,6 +621,8 @@ def violations(row: dict) -> list[str]:
         bad.append(f"{row['false_successes']} false successes")
     if not row["vehicle_alive"]:
         bad.append("vehicle loop thread died")
+    if not row["client_heartbeat_alive"]:
+        bad.append("our client's heartbeat thread died")
     if not row["vehicle_still_works"]:
         bad.append("vehicle no longer answers a heartbeat / upload")
     # A vehicle impersonated to our client (no signing) can make the client abandon a transfer
