@@ -24,11 +24,29 @@ from mavlink_bridge import LoopbackAutopilot, SigningConfig, connect, upload_mis
 from mavlink_bridge._mavlink import mavlink  # noqa: E402
 
 
+def _rejected(vehicle) -> int:
+    c = vehicle.counters()
+    return c.bad_crc + c.bad_data + c.truncated + c.unknown_messages + c.rejected_signing
+
+
+def _wait_processed(vehicle, at_least: int, timeout_s: float = 5.0) -> None:
+    """Wait (bounded) until the vehicle counted `at_least` rejections: every invalid datagram
+    trips at least one counter. Pacing by this keeps a burst from overflowing the socket's
+    receive buffer (the kernel would drop datagrams, ours included)."""
+    deadline = time.monotonic() + timeout_s
+    while _rejected(vehicle) < at_least and time.monotonic() < deadline:
+        time.sleep(0.002)
+    assert _rejected(vehicle) >= at_least
+
+
 def _round_trip(link) -> None:
     """A request the vehicle answers: once it has, it has processed everything sent before."""
-    link.send(mavlink.MAVLink_mission_request_list_message(1, 1, 0))
-    deadline = time.monotonic() + 3.0
+    deadline = time.monotonic() + 5.0
+    asked = 0.0
     while time.monotonic() < deadline:
+        if time.monotonic() - asked > 1.0:  # UDP: ask again if the request was lost
+            link.send(mavlink.MAVLink_mission_request_list_message(1, 1, 0))
+            asked = time.monotonic()
         message = link.recv(0.2)
         if message is not None and message.get_type() == "MISSION_COUNT":
             # End the download we started: PX4 stays busy (refusing uploads) until it times
@@ -103,6 +121,7 @@ def test_invalid_frames_never_take_over_the_reply_address(signed):
         with connect(vehicle.address, heartbeat_timeout_s=5.0, signing=signing) as link:
             owner = vehicle.peer
             sent = 0
+            baseline = _rejected(vehicle)
             injector = fm.Injector(vehicle.port, lambda: None, interval_s=0, limit=0)
             try:
                 while sent < 300:
@@ -110,6 +129,8 @@ def test_invalid_frames_never_take_over_the_reply_address(signed):
                     if kind in invalid:
                         injector._send(kind, data)
                         sent += 1
+                        if sent % 25 == 0:
+                            _wait_processed(vehicle, baseline + sent)
                 _round_trip(link)
             finally:
                 injector.stop()
@@ -262,3 +283,17 @@ def test_a_truncated_datagram_does_not_swallow_the_next_one_at_our_client():
         sender.stop()
         link.close()
     assert got == 2 * (len(heartbeat) - 1)
+
+
+def test_hardening_report_summarises_what_was_run(quick_run):
+    _, data, out = quick_run
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "hardening_report.py"), "--results", str(out)],
+        capture_output=True, text=True, cwd=REPO, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "hardening.json").read_text())
+    assert summary["mavlink"]["frames"] == data["total_frames"]
+    assert summary["mavlink"]["crashes"] == 0 and summary["readers"] == {}
+    text = (out / "hardening.md").read_text()
+    assert f"{data['total_frames']} frames" in text and "Reader fuzzing: not run" in text
