@@ -23,6 +23,9 @@ _MOVES = np.array(
     [[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [1, -1], [-1, 1], [-1, -1]], dtype=np.int64
 )
 _SQRT2 = np.sqrt(2.0)
+# Clearances closer than this count as equal when a peak's plateau is opened (the exact
+# transform gives bit-identical values on a plateau; this only absorbs rounding).
+_PLATEAU_TOLERANCE = 1e-9
 
 
 @njit(cache=True)
@@ -254,12 +257,40 @@ def merge_tree_open(width, height, clearance, seed, order, open_loops, base):
             uf[roots[j]] = p
         has_trav[p] = any_trav
         peak[p] = new_peak
-    # Regions that never met a traversable cell: open their peak (tiny pockets stay usable).
+    # Regions that never met a traversable cell (nowhere in them is the full margin): open
+    # the plateau around their peak, i.e. the 4-connected cells of the region as clear as
+    # the peak. In a corridor of constant width narrower than 2 D that is its whole centre
+    # line, so a route along it does not detour through one arbitrary anchor cell. The
+    # plateau is connected by construction, which keeps one traversable piece per region.
+    stack = np.empty(order.size + 1, dtype=np.int64)
     for p in order:
         if uf[p] == p and not has_trav[p]:
             q = peak[p]
+            level = clearance[q] - _PLATEAU_TOLERANCE
             trav[q] = True
             opened[q] = clearance[q]
+            top = 0
+            stack[0] = q
+            while top >= 0:
+                v = stack[top]
+                top -= 1
+                vx = v % width
+                vy = v // width
+                for k in range(4):
+                    nx = vx + _ORTHO[k, 0]
+                    ny = vy + _ORTHO[k, 1]
+                    if 0 <= nx < width and 0 <= ny < height:
+                        w = ny * width + nx
+                        if (
+                            not trav[w]
+                            and uf[w] >= 0
+                            and clearance[w] >= level
+                            and _find(uf, w) == p
+                        ):
+                            trav[w] = True
+                            opened[w] = clearance[q]
+                            top += 1
+                            stack[top] = w
     return trav, opened
 
 

@@ -130,15 +130,12 @@ def test_one_row_and_one_column_maps(mode, transpose):
     assert (walled.clearance_m == 0.5).all()
     path = plan_path(walled, cell(3), cell(n - 2))
     assert_legal(path, walled, cell(3), cell(n - 2))
-    if mode == "local":
-        # Known weakness (reported): a component with no core cell gets one anchor cell
-        # opened (cell 0 here), and the route detours through it (51 cells instead of 45).
-        assert path.length_cells >= n - 5 and walled.traversable.sum() >= 1
-    else:
-        assert path.length_cells == n - 5
+    # No cell has the full margin anywhere: local opens the corridor's whole centre line (the
+    # plateau of its peak), so the route goes straight instead of via one anchor cell.
+    assert path.length_cells == n - 5
     if mode == "uniform":
         assert not walled.traversable.any() and path.start_in_band and path.goal_in_band
-    elif mode in ("none", "obstacle"):
+    else:
         assert walled.traversable.all()
     # A drone wider than the corridor (r = 0.6 > 0.5): the body fits nowhere.
     too_wide = inflate(grid, DroneSpec(radius_m=0.6), mode, "wall")
