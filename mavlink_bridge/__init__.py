@@ -1,65 +1,180 @@
-"""MAVLink mission transfer (upload, download, clear, verify) and a loopback autopilot."""
+"""MAVLink mission transfer (upload, download, clear, verify) and a loopback autopilot.
 
-from mavlink_bridge.client import (
-    DownloadResult,
-    MissionClient,
-    UploadResult,
-    clear_mission,
-    download_mission,
-    set_current,
-    upload_mission,
-)
-from mavlink_bridge.compare import Comparison, Difference, compare_items, verify_items
-from mavlink_bridge.errors import (
-    BridgeError,
-    BridgeValueError,
-    CommandRejected,
-    FinalAckLost,
-    FlightCheckError,
-    InvalidMissionItem,
-    InvalidParamError,
-    InvalidSequenceError,
-    LinkError,
-    MissionCancelledByVehicle,
-    MissionDenied,
-    MissionNoSpace,
-    MissionProtocolError,
-    MissionRejected,
-    MissionResultError,
-    SigningError,
-    TransferCancelled,
-    TransferTimeout,
-    UnsupportedCommandError,
-    UnsupportedFrameError,
-    VehicleNotReady,
-    VerificationError,
-    WrongSystemError,
-    mission_error_for,
-)
-from mavlink_bridge.flight import (
-    FlightParams,
-    FlightSimulator,
-    Trajectory,
-    TrajectoryClearance,
-    trajectory_clearance,
-)
-from mavlink_bridge.link import MavlinkLink, VehicleInfo, connect, parse_url
-from mavlink_bridge.loopback import LinkCounters, LoopbackAutopilot, VehicleTimings
-from mavlink_bridge.pipeline import DemoReport, PlanResult, plan_scenario, run_demo
-from mavlink_bridge.relay import FaultSpec, FaultyRelay, RelayCounters
-from mavlink_bridge.signing import SigningConfig, key_from_passphrase, load_key
-from mavlink_bridge.transfer import (
-    SetCurrentResult,
-    Target,
-    TransferConfig,
-    TransferResult,
-    Transport,
-    clear_items,
-    download_items,
-    set_current_item,
-    upload_items,
-)
-from mavlink_bridge.vehicle import HeartbeatState, MissionStore, StationaryVehicle, VehicleModel
+The public names below are imported on first use (PEP 562): ``missionctl plan`` and other
+users of the planning pipeline alone never load pymavlink, the link or the autopilot code,
+which is a good part of a short command's start-up time. ``from mavlink_bridge import X``,
+``mavlink_bridge.X`` and ``from mavlink_bridge import *`` work as before.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from typing import TYPE_CHECKING
+
+# pymavlink reads MAVLINK20 when it is first imported: importing this package must still
+# choose MAVLink 2 for whoever imports pymavlink next, even though it no longer imports
+# pymavlink itself (see mavlink_bridge._mavlink).
+os.environ.setdefault("MAVLINK20", "1")
+
+if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
+    from mavlink_bridge.client import (
+        DownloadResult,
+        MissionClient,
+        UploadResult,
+        clear_mission,
+        download_mission,
+        set_current,
+        upload_mission,
+    )
+    from mavlink_bridge.compare import Comparison, Difference, compare_items, verify_items
+    from mavlink_bridge.errors import (
+        BridgeError,
+        BridgeValueError,
+        CommandRejected,
+        FinalAckLost,
+        FlightCheckError,
+        InvalidMissionItem,
+        InvalidParamError,
+        InvalidSequenceError,
+        LinkError,
+        MissionCancelledByVehicle,
+        MissionDenied,
+        MissionNoSpace,
+        MissionProtocolError,
+        MissionRejected,
+        MissionResultError,
+        SigningError,
+        TransferCancelled,
+        TransferTimeout,
+        UnsupportedCommandError,
+        UnsupportedFrameError,
+        VehicleNotReady,
+        VerificationError,
+        WrongSystemError,
+        mission_error_for,
+    )
+    from mavlink_bridge.flight import (
+        FlightParams,
+        FlightSimulator,
+        Trajectory,
+        TrajectoryClearance,
+        trajectory_clearance,
+    )
+    from mavlink_bridge.link import MavlinkLink, VehicleInfo, connect, parse_url
+    from mavlink_bridge.loopback import LinkCounters, LoopbackAutopilot, VehicleTimings
+    from mavlink_bridge.pipeline import DemoReport, PlanResult, plan_scenario, run_demo
+    from mavlink_bridge.relay import FaultSpec, FaultyRelay, RelayCounters
+    from mavlink_bridge.signing import SigningConfig, key_from_passphrase, load_key
+    from mavlink_bridge.transfer import (
+        SetCurrentResult,
+        Target,
+        TransferConfig,
+        TransferResult,
+        Transport,
+        clear_items,
+        download_items,
+        set_current_item,
+        upload_items,
+    )
+    from mavlink_bridge.vehicle import HeartbeatState, MissionStore, StationaryVehicle, VehicleModel
+
+# Submodule (of this package) -> the public names it provides.
+_EXPORTS: dict[str, tuple[str, ...]] = {
+    "client": (
+        "DownloadResult",
+        "MissionClient",
+        "UploadResult",
+        "clear_mission",
+        "download_mission",
+        "set_current",
+        "upload_mission",
+    ),
+    "compare": (
+        "Comparison",
+        "Difference",
+        "compare_items",
+        "verify_items",
+    ),
+    "errors": (
+        "BridgeError",
+        "BridgeValueError",
+        "CommandRejected",
+        "FinalAckLost",
+        "FlightCheckError",
+        "InvalidMissionItem",
+        "InvalidParamError",
+        "InvalidSequenceError",
+        "LinkError",
+        "MissionCancelledByVehicle",
+        "MissionDenied",
+        "MissionNoSpace",
+        "MissionProtocolError",
+        "MissionRejected",
+        "MissionResultError",
+        "SigningError",
+        "TransferCancelled",
+        "TransferTimeout",
+        "UnsupportedCommandError",
+        "UnsupportedFrameError",
+        "VehicleNotReady",
+        "VerificationError",
+        "WrongSystemError",
+        "mission_error_for",
+    ),
+    "flight": (
+        "FlightParams",
+        "FlightSimulator",
+        "Trajectory",
+        "TrajectoryClearance",
+        "trajectory_clearance",
+    ),
+    "link": (
+        "MavlinkLink",
+        "VehicleInfo",
+        "connect",
+        "parse_url",
+    ),
+    "loopback": (
+        "LinkCounters",
+        "LoopbackAutopilot",
+        "VehicleTimings",
+    ),
+    "pipeline": (
+        "DemoReport",
+        "PlanResult",
+        "plan_scenario",
+        "run_demo",
+    ),
+    "relay": (
+        "FaultSpec",
+        "FaultyRelay",
+        "RelayCounters",
+    ),
+    "signing": (
+        "SigningConfig",
+        "key_from_passphrase",
+        "load_key",
+    ),
+    "transfer": (
+        "SetCurrentResult",
+        "Target",
+        "TransferConfig",
+        "TransferResult",
+        "Transport",
+        "clear_items",
+        "download_items",
+        "set_current_item",
+        "upload_items",
+    ),
+    "vehicle": (
+        "HeartbeatState",
+        "MissionStore",
+        "StationaryVehicle",
+        "VehicleModel",
+    ),
+}
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = [
     "BridgeError",
@@ -133,3 +248,24 @@ __all__ = [
     "upload_mission",
     "verify_items",
 ]
+
+
+def __getattr__(name: str):
+    module = _MODULE_OF.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+        globals()[name] = value  # later lookups are plain module attributes
+        return value
+    if not name.startswith("__"):
+        # Eager imports used to make every submodule an attribute (mavlink_bridge.client);
+        # keep `import mavlink_bridge; mavlink_bridge.client.X` working.
+        try:
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -17,21 +17,43 @@ short ``COMMAND_LONG`` / ``COMMAND_ACK`` exchange used to arm and start the miss
 implementation lives in four private modules, one per subcommand family.
 """
 
-from mavlink_bridge._demo import DemoReport, run_demo
-from mavlink_bridge._plan_files import (
-    ModeComparison,
-    PlanResult,
-    compare_mode,
-    plan_scenario,
-    scenario_from_options,
-)
-from mavlink_bridge._sim_vehicle import SimulatorOptions, run_simulator, split_listen
-from mavlink_bridge._transfers import (
-    TransferReport,
-    clear_vehicle,
-    download_to_file,
-    upload_file,
-)
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
+    from mavlink_bridge._demo import DemoReport, run_demo
+    from mavlink_bridge._plan_files import (
+        ModeComparison,
+        PlanResult,
+        compare_mode,
+        plan_scenario,
+        scenario_from_options,
+    )
+    from mavlink_bridge._sim_vehicle import SimulatorOptions, run_simulator, split_listen
+    from mavlink_bridge._transfers import (
+        TransferReport,
+        clear_vehicle,
+        download_to_file,
+        upload_file,
+    )
+
+# Imported on first use (PEP 562): ``missionctl plan`` needs `_plan_files` only, and the other
+# three modules bring pymavlink, the link and the loopback autopilot with them.
+_EXPORTS: dict[str, tuple[str, ...]] = {
+    "_demo": ("DemoReport", "run_demo"),
+    "_plan_files": (
+        "ModeComparison",
+        "PlanResult",
+        "compare_mode",
+        "plan_scenario",
+        "scenario_from_options",
+    ),
+    "_sim_vehicle": ("SimulatorOptions", "run_simulator", "split_listen"),
+    "_transfers": ("TransferReport", "clear_vehicle", "download_to_file", "upload_file"),
+}
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = [
     "DemoReport",
@@ -49,3 +71,16 @@ __all__ = [
     "split_listen",
     "upload_file",
 ]
+
+
+def __getattr__(name: str):
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"mavlink_bridge.{module}"), name)
+    globals()[name] = value  # later lookups are plain module attributes
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

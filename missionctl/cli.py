@@ -496,17 +496,21 @@ _COMMANDS: dict[str, Callable] = {
 
 def _exit_code(exc: BaseException) -> int | None:
     """The documented exit code for one of our error roots, None for anything else."""
-    from mavlink_bridge.errors import BridgeError, FlightCheckError
     from missions.errors import MissionError
     from planner.errors import NoPathError, PlannerError
 
     if isinstance(exc, NoPathError):
         return EXIT_NO_PATH
-    if isinstance(exc, FlightCheckError):
-        return EXIT_FLIGHT_CHECK
     if isinstance(exc, (PlannerError, MissionError)):
         return EXIT_BAD_INPUT
-    if isinstance(exc, BridgeError):
+    # mavlink_bridge.errors imports pymavlink: if nothing loaded it, `exc` cannot be one of
+    # its errors, and a bad `plan` input should not pay for the import to learn that.
+    bridge_errors = sys.modules.get("mavlink_bridge.errors")
+    if bridge_errors is None:
+        return None
+    if isinstance(exc, bridge_errors.FlightCheckError):
+        return EXIT_FLIGHT_CHECK
+    if isinstance(exc, bridge_errors.BridgeError):
         return EXIT_LINK
     return None
 

@@ -18,9 +18,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from matplotlib.path import Path as _MplPath
-from scipy import ndimage
-from scipy.spatial import ConvexHull, QhullError
 
 from missions._clearance import sample_segments
 from missions.georef import GeoReference
@@ -80,14 +77,22 @@ def polygon_items(
     ]
 
 
+# scipy.ndimage and scipy.spatial are imported where used: every mission build imports this
+# module, and only exclusion polygons need them (scipy.spatial alone is ~0.1 s of start-up).
+
+
 def _components(blocked: np.ndarray, labels: np.ndarray | None) -> tuple[np.ndarray, int]:
     if labels is not None and labels.shape == blocked.shape and labels.max() > 0:
         return labels, int(labels.max())
+    from scipy import ndimage
+
     labelled, count = ndimage.label(blocked, structure=np.ones((3, 3), dtype=bool))
     return labelled, int(count)
 
 
 def _hull(points: np.ndarray) -> np.ndarray | None:
+    from scipy.spatial import ConvexHull, QhullError
+
     try:
         hull = ConvexHull(points)
     except QhullError:
@@ -228,7 +233,7 @@ def _mitred_offset(hull: np.ndarray, distance: float) -> np.ndarray:
 def _touches(polygon: np.ndarray, points: np.ndarray) -> bool:
     if len(points) == 0:
         return False
-    if _MplPath(polygon).contains_points(points).any():
+    if _inside(polygon, points).any():
         return True
     a = polygon
     b = np.roll(polygon, -1, axis=0)
@@ -240,6 +245,25 @@ def _touches(polygon: np.ndarray, points: np.ndarray) -> bool:
     )
     nearest = a[None] + t[..., None] * ab[None]
     return bool((np.hypot(*(points[:, None, :] - nearest).transpose(2, 0, 1)) < _TOUCH_CELLS).any())
+
+
+def _inside(polygon: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Even-odd rule: which `points` (P, 2) lie inside the closed `polygon` (K, 2).
+
+    A point exactly on an edge may fall either way, as with any crossing test; `_touches`
+    catches those with its distance check.
+    """
+    a = polygon[None, :, :]
+    b = np.roll(polygon, -1, axis=0)[None, :, :]
+    px = points[:, 0:1]
+    py = points[:, 1:2]
+    # Edges straddling the horizontal line through each point (half-open in y, so a vertex
+    # on that line is counted once), and whether they cross it right of the point.
+    straddles = (a[..., 1] > py) != (b[..., 1] > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = a[..., 0] + (py - a[..., 1]) * (b[..., 0] - a[..., 0]) / (b[..., 1] - a[..., 1])
+    crossings = np.count_nonzero(straddles & (px < x_cross), axis=1)
+    return crossings % 2 == 1
 
 
 def _row_extremes(cells: np.ndarray) -> np.ndarray:

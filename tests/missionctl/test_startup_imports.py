@@ -1,0 +1,159 @@
+"""What a ``missionctl`` process loads: ``plan`` must not pay for the link, pymavlink or, with
+``--no-figure``, matplotlib (together about 0.5 s of a 1 s command).
+
+Each check runs a fresh interpreter, because `sys.modules` of the test process has long been
+filled by other tests. The checks are on behaviour (which modules a real run loaded, and that
+the run did its work), not on timing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+# Run `main(argv)` in a fresh interpreter, then report the exit code, the top-level packages
+# and the mavlink_bridge modules that are loaded.
+_PROBE = """
+import json, sys
+from missionctl.cli import main
+code = main(json.loads(sys.argv[1])) if len(sys.argv) > 1 else None
+loaded = sorted(m for m in sys.modules if "." not in m or m.startswith("mavlink_bridge."))
+print(json.dumps({"code": code, "loaded": loaded}))
+"""
+
+MAP = """\
+type octile
+height 6
+width 10
+map
+..........
+..........
+...@@@....
+...@@@....
+..........
+..........
+"""
+
+
+def probe(*argv: str) -> tuple[int | None, set[str], str]:
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    args = [json.dumps(list(argv))] if argv else []
+    done = subprocess.run(
+        [sys.executable, "-c", _PROBE, *args],
+        capture_output=True, text=True, cwd=REPO, env=env, timeout=120, check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    return report["code"], set(report["loaded"]), done.stdout + done.stderr
+
+
+@pytest.fixture()
+def map_file(tmp_path: Path) -> Path:
+    path = tmp_path / "room.map"
+    path.write_text(MAP)
+    return path
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _plan_argv(map_file: Path, out: Path, *extra: str) -> list[str]:
+    return ["plan", "--map", str(map_file), "--start", "0,0", "--goal", "9,5",
+            "--drone-radius", "0.3", "--safety-margin", "0.2", "--out", str(out), *extra]
+
+
+def test_importing_the_cli_loads_none_of_the_heavy_packages():
+    _, loaded, _ = probe()
+    heavy = {"numpy", "numba", "scipy", "matplotlib", "pymavlink", "mavsdk", "planner",
+             "missions", "mavlink_bridge"}
+    assert not loaded & heavy
+
+
+def test_plan_without_figure_loads_neither_pymavlink_nor_matplotlib(map_file, tmp_path):
+    out = tmp_path / "out"
+    code, loaded, output = probe(*_plan_argv(map_file, out, "--no-figure"))
+    assert code == 0, output
+    # It did plan: the three mission files, no figure.
+    assert sorted(p.name for p in out.iterdir()) == ["room.geojson", "room.plan",
+                                                     "room.waypoints"]
+    assert {"planner", "missions", "numba"} <= loaded
+    assert not loaded & {"pymavlink", "matplotlib", "mavsdk"}
+    # Only the planning half of the pipeline: no link, client, loopback or transfers.
+    bridge = {m for m in loaded if m.startswith("mavlink_bridge.")}
+    assert bridge == {"mavlink_bridge.pipeline", "mavlink_bridge._plan_files"}
+
+
+def test_plan_with_figure_loads_matplotlib_but_not_pymavlink(map_file, tmp_path):
+    out = tmp_path / "out"
+    code, loaded, output = probe(*_plan_argv(map_file, out))
+    assert code == 0, output
+    assert (out / "room.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "matplotlib" in loaded
+    assert "pymavlink" not in loaded
+
+
+def test_a_bad_plan_input_is_exit_2_without_loading_pymavlink(map_file, tmp_path):
+    # The goal is inside the obstacle: a PlannerError, mapped to its exit code without
+    # importing mavlink_bridge.errors (and pymavlink with it) to rule out a BridgeError.
+    argv = _plan_argv(map_file, tmp_path / "out", "--no-figure")
+    argv[argv.index("9,5")] = "4,2"
+    code, loaded, output = probe(*argv)
+    assert code == 2, output
+    assert "pymavlink" not in loaded
+
+
+def test_upload_still_loads_the_link_and_maps_its_errors(map_file, tmp_path):
+    out = tmp_path / "out"
+    assert probe(*_plan_argv(map_file, out, "--no-figure"))[0] == 0
+    # Nobody answers on 127.0.0.1 at this port: a link error (exit 4) from the lazily
+    # imported client, mapped through mavlink_bridge.errors.
+    code, loaded, output = probe("upload", str(out / "room.plan"), "--connect",
+                                 f"udpout:127.0.0.1:{_free_udp_port()}", "--timeout", "0.3")
+    assert code == 4, output
+    assert {"pymavlink", "mavlink_bridge.link", "mavlink_bridge.errors"} <= loaded
+
+
+def test_every_public_name_of_the_lazy_packages_resolves():
+    import mavlink_bridge
+    import mavlink_bridge.pipeline as pipeline
+
+    for package in (mavlink_bridge, pipeline):
+        for name in package.__all__:
+            value = getattr(package, name)
+            assert getattr(value, "__name__", name) == name
+        assert set(package.__all__) <= set(dir(package))
+        with pytest.raises(AttributeError):
+            package.no_such_name  # noqa: B018 - the attribute access is the test
+    namespace: dict = {}
+    exec("from mavlink_bridge import *", namespace)
+    assert set(namespace) - {"__builtins__"} == set(mavlink_bridge.__all__)
+    # The names are the submodules' own objects, not copies.
+    from mavlink_bridge.client import upload_mission
+    from mavlink_bridge.errors import BridgeError
+
+    assert mavlink_bridge.upload_mission is upload_mission
+    assert mavlink_bridge.BridgeError is BridgeError
+    # Submodules stay reachable as attributes, as with the former eager imports.
+    assert mavlink_bridge.loopback.LoopbackAutopilot is mavlink_bridge.LoopbackAutopilot
+
+
+def test_importing_mavlink_bridge_still_chooses_mavlink_2():
+    code = ("import os; os.environ.pop('MAVLINK20', None); import mavlink_bridge, sys; "
+            "assert 'pymavlink' not in sys.modules; "
+            "from pymavlink import mavutil; print(mavutil.mavlink.WIRE_PROTOCOL_VERSION)")
+    env = {k: v for k, v in os.environ.items() if k != "MAVLINK20"}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=REPO, env=env, timeout=60, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "2.0"
