@@ -18,7 +18,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from mavlink_bridge.compare import Comparison, verify_items
-from mavlink_bridge.errors import BridgeValueError, FinalAckLost, LinkError
+from mavlink_bridge.errors import (
+    BridgeValueError,
+    FinalAckLost,
+    LinkError,
+    MissionRejected,
+    TransferTimeout,
+)
 from mavlink_bridge.transfer import (
     Clock,
     ProgressCallback,
@@ -30,6 +36,7 @@ from mavlink_bridge.transfer import (
     download_items,
     set_current_item,
     upload_items,
+    wait_until_quiet,
 )
 from missions.items import MissionItem, MissionType
 from missions.mission import FIRMWARES, HomePosition, Mission
@@ -68,6 +75,11 @@ class UploadResult:
     final_ack_lost : tuple of int
         Mission types whose final ACK ArduPilot sent but the link lost (`FinalAckLost`): for
         these the proof is the item-by-item readback alone.
+    readback_attempts : int
+        Verifying downloads started over all parts (one per part when nothing went wrong; see
+        `TransferConfig.readback_attempts`).
+    readback_errors : tuple of str
+        Why the readbacks that were retried failed (error type and message), in order.
     """
 
     mission: Mission
@@ -78,6 +90,8 @@ class UploadResult:
     retries: int = 0
     seconds: float = 0.0
     final_ack_lost: tuple[int, ...] = ()
+    readback_attempts: int = 0
+    readback_errors: tuple[str, ...] = ()
 
     @property
     def items(self) -> int:
@@ -268,9 +282,12 @@ class MissionClient:
             offset += len(items)
         comparisons: list[Comparison] = []
         retries = sum(t.retries for t in transfers)
+        attempts = 0
+        readback_errors: list[str] = []
         if verify:
             for kind, items in parts:
-                readback = download_items(self.link, mission_type=kind, cancel=cancel, **self._kw())
+                readback, tries = self._readback(kind, cancel, readback_errors)
+                attempts += tries
                 retries += readback.retries
                 comparisons.append(
                     verify_items(
@@ -290,7 +307,43 @@ class MissionClient:
             retries=retries,
             seconds=self.clock() - start,
             final_ack_lost=tuple(ack_lost),
+            readback_attempts=attempts,
+            readback_errors=tuple(readback_errors),
         )
+
+    def _readback(self, kind: int, cancel, errors: list[str]) -> tuple[TransferResult, int]:
+        """Download `kind` for verification, retried when the vehicle ends the download or it
+        times out (`TransferConfig.readback_attempts`); the reasons are appended to `errors`.
+
+        Retrying is safe: a download changes nothing on the vehicle, and a readback that
+        completes is compared as it is (a mismatch is never retried away).
+        """
+        attempts = self.config.readback_attempts
+        attempt = 0
+        while True:
+            attempt += 1
+            try:
+                result = download_items(self.link, mission_type=kind, cancel=cancel, **self._kw())
+            except (MissionRejected, TransferTimeout) as exc:
+                if attempt == attempts:
+                    if attempts > 1:
+                        exc.args = (f"{exc.args[0]} (readback attempt {attempt} of {attempts})",)
+                    raise
+                errors.append(f"{type(exc).__name__}: {exc}")
+                # Let the vehicle finish what made it end the download (an ArduPilot upload
+                # restarted by a late duplicate of our MISSION_COUNT denies downloads until it
+                # times out) before asking again.
+                wait_until_quiet(
+                    self.link,
+                    target=self.target,
+                    mission_type=kind,
+                    quiet_s=2 * self.config.timeout_s,
+                    limit_s=self.config.stall_s + 2 * self.config.timeout_s,
+                    clock=self.clock,
+                    cancel=cancel,
+                )
+                continue
+            return result, attempt
 
     def download(
         self,

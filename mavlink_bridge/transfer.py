@@ -18,7 +18,40 @@ QGroundControl and MAVSDK do:
   timeouts still bound the transfer.
 - ArduPilot answers ``MISSION_COUNT`` with NO_SPACE and "Only 0 items are supported" for a few
   seconds after boot: that is `VehicleNotReady`, retried within ``not_ready_timeout_s``.
-- Download drops out-of-sequence items and re-requests the expected one; duplicates are ignored.
+- Download drops out-of-sequence items and re-requests the expected one; duplicates and late
+  items for a seq already received are ignored.
+
+Lossy, duplicating, reordering links (the product target is 100 of 100 verified uploads at 20 %
+loss per direction plus 5 % duplication and 5 % reordering):
+
+- MAVLink 2 without ``opaque_id`` cannot tell whose MISSION_ACK an error is. PX4
+  (``mavlink_mission.cpp``, ``handle_mission_count``) answers a MISSION_COUNT that arrives once
+  it is past item 0 with "WPM: REJ. CMD: Busy" + ``MAV_MISSION_ERROR`` *and keeps receiving our
+  transfer* - a duplicated or reordered copy of our own MISSION_COUNT does exactly that. So a
+  ``MAV_MISSION_ERROR`` that arrives while items remain is held for up to ``timeout_s``: if the
+  vehicle then requests an item beyond the highest it had requested (which it can only do while
+  still in our transfer: a vehicle that really aborted is idle and requests nothing), the ACK
+  was not the end of our upload and is logged in `TransferResult.ignored_acks`; otherwise the
+  typed error is raised. Item-specific results (UNSUPPORTED_FRAME, INVALID_PARAMx, ...) stay
+  final at once.
+- ArduPilot (``MissionItemProtocol::handle_mission_count``) treats a MISSION_COUNT from the same
+  GCS mid-upload as a new upload: it truncates and requests from seq 0 again, without an ACK.
+  The client answers the restarted requests from seq 0 (it answers every request), and a request
+  for the seq after the previous request counts as progress, so the restart does not stall out.
+- Plain loss, upload: the vehicle drives (PX4 re-requests every 250 ms and gives up after 5 s of
+  silence; ArduPilot every 1 s, 8 s). Each item is answered as often as asked; the client resends
+  its last message after ``timeout_s`` of silence and ends a step after ``max_retries`` such
+  resends or ``stall_s`` (9 s by default) without progress - longer than either vehicle waits,
+  so the vehicle's own give-up (ArduPilot's OPERATION_CANCELLED) is what the user sees.
+- Plain loss, download: the client drives. A request/response round trip survives 20 % loss per
+  direction with p = 0.64, so the spec's 5 retries per item (0.36^6 = 0.2 % per item) fail one
+  100-item download in five. Item requests are cheap (250 ms apart) so each item gets
+  ``item_retries`` (default 20: 5.25 s, inside the spec's 6 x 1.5 s step patience; 0.36^21 per
+  item); the counter restarts with every received item. MISSION_COUNT / REQUEST_LIST steps keep
+  the spec's ``max_retries``.
+- A download the vehicle itself ends (PX4 aborts with "Req. WP was unexpected" when a stale
+  duplicate of an old MISSION_REQUEST_INT reaches it) is final for that download; the whole
+  verify-download is retried by `mavlink_bridge.client` (``readback_attempts``).
 - Messages are accepted only from the target system / component, for the operation's mission
   type, and addressed to us (or broadcast).
 """
@@ -43,6 +76,7 @@ from mavlink_bridge.errors import (
     TransferTimeout,
     VehicleNotReady,
     mission_error_for,
+    mission_result_name,
     mission_type_name,
 )
 from missions.items import MissionItem, MissionType
@@ -57,6 +91,7 @@ __all__ = [
     "download_items",
     "set_current_item",
     "upload_items",
+    "wait_until_quiet",
 ]
 
 Clock = Callable[[], float]
@@ -139,6 +174,18 @@ class TransferConfig:
         sends the ACK first, then "Only N items are supported").
     confirm_timeout_s : float
         After set-current was accepted, how long to wait for MISSION_CURRENT to show it.
+    item_retries : int
+        Download only: re-requests of one item before `TransferTimeout` (default 20, i.e.
+        5.25 s at 250 ms; restarts with every item received). More than the spec's 5 because
+        the client drives a download and a request is cheap: with 20 % loss per direction 5
+        retries lose one 100-item download in five, 20 lose ~1e-7.
+    readback_attempts : int
+        `MissionClient.upload` with verify: how many times the verifying download is tried when
+        the vehicle ends it (error ACK, e.g. PX4's "Req. WP was unexpected" after a stale
+        duplicate request) or it times out (default 5). Between attempts the client waits
+        until the vehicle has been quiet for ``2 * timeout_s`` (at most ``stall_s`` more), so an
+        ArduPilot upload restarted by a late duplicate of our MISSION_COUNT can time out first.
+        A readback that completes but differs is never retried.
     """
 
     timeout_s: float = 1.5
@@ -148,6 +195,8 @@ class TransferConfig:
     not_ready_retry_s: float = 1.0
     statustext_grace_s: float = 0.25
     confirm_timeout_s: float = 3.0
+    item_retries: int = 20
+    readback_attempts: int = 5
 
     def __post_init__(self) -> None:
         for name in (
@@ -163,10 +212,12 @@ class TransferConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise BridgeValueError(f"TransferConfig.{name} must be >= 0, got {value!r}")
-        if isinstance(self.max_retries, bool) or not isinstance(self.max_retries, int):
-            raise BridgeValueError("TransferConfig.max_retries must be an int")
-        if self.max_retries < 0:
-            raise BridgeValueError("TransferConfig.max_retries must be >= 0")
+        for name, least in (("max_retries", 0), ("item_retries", 0), ("readback_attempts", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise BridgeValueError(f"TransferConfig.{name} must be an int, got {value!r}")
+            if value < least:
+                raise BridgeValueError(f"TransferConfig.{name} must be >= {least}, got {value}")
 
     @property
     def stall_s(self) -> float:
@@ -194,6 +245,9 @@ class TransferResult:
         float32 rounding, which `compare` allows for).
     not_ready_attempts : int
         Upload only: MISSION_COUNTs answered "vehicle not ready" before it was accepted.
+    ignored_acks : tuple of str
+        Upload only: error ACKs that the vehicle's next request showed were not the end of this
+        transfer (PX4's "busy" answer to a duplicated MISSION_COUNT), one description each.
     """
 
     operation: str
@@ -203,6 +257,7 @@ class TransferResult:
     seconds: float = 0.0
     float_items: frozenset[int] = field(default_factory=frozenset)
     not_ready_attempts: int = 0
+    ignored_acks: tuple[str, ...] = ()
 
     @property
     def count(self) -> int:
@@ -486,6 +541,11 @@ def upload_items(
     not_ready_since: float | None = None
     not_ready_attempts = 0
     resent_last_item = False  # we repeated items[count - 1] after a timeout
+    last_request = -1  # seq of the latest request (a restarted upload goes back to 0)
+    # An error ACK while items remain, held until the vehicle shows whether it ended our
+    # transfer: (result, highest seq requested when it came, deadline, what it said).
+    held_error: tuple[int, int, float, str | None] | None = None
+    ignored_acks: list[str] = []
     step_deadline = clock() + config.timeout_s
     progress_deadline = clock() + config.stall_s
 
@@ -497,8 +557,14 @@ def upload_items(
         return f"MISSION_REQUEST for seq {highest + 1}"
 
     while True:
-        message = s.next(min(step_deadline, progress_deadline), _UPLOAD_TYPES)
+        deadline = min(step_deadline, progress_deadline)
+        if held_error is not None:
+            deadline = min(deadline, held_error[2])
+        message = s.next(deadline, _UPLOAD_TYPES)
         now = clock()
+        if held_error is not None and now >= held_error[2]:
+            # No request beyond it followed: the vehicle really ended the transfer there.
+            raise s.rejected(held_error[0], held_error[1])
         if message is None:
             stalled = now >= progress_deadline and in_items
             if stalled or retries >= config.max_retries:
@@ -526,6 +592,17 @@ def upload_items(
                     seq=seq,
                     mission_type=mission_type,
                 )
+            if held_error is not None and seq > held_error[1]:
+                # Only a vehicle still in our transfer asks for an item it never asked for
+                # before: the held error ACK answered someone else (a duplicate of our
+                # MISSION_COUNT), not our upload.
+                result, at, _, text = held_error
+                ignored_acks.append(
+                    f"MISSION_ACK {mission_result_name(result)} while item {at} was outstanding, "
+                    f"followed by a request for item {seq}"
+                    + (f" (vehicle said {text!r})" if text else "")
+                )
+                held_error = None
             if seq > highest:
                 highest = seq
                 retries = 0
@@ -533,6 +610,12 @@ def upload_items(
                 report(seq)
             else:
                 total_retries += 1  # a repeat request: its answer was lost, send it again
+                if seq == last_request + 1:
+                    # Moving forward again after going back (ArduPilot restarted the upload
+                    # on a duplicate of our MISSION_COUNT): that is progress too.
+                    retries = 0
+                    progress_deadline = now + config.stall_s
+            last_request = seq
             in_items = True
             # Always MISSION_ITEM_INT, also for the deprecated MISSION_REQUEST (spec; ArduPilot
             # requests with MISSION_REQUEST and accepts ITEM_INT replies).
@@ -556,6 +639,7 @@ def upload_items(
                     retries=total_retries,
                     seconds=clock() - s.started,
                     not_ready_attempts=not_ready_attempts,
+                    ignored_acks=tuple(ignored_acks),
                 )
             if not in_items:
                 # ACCEPTED before any request cannot be for this upload: a late duplicate of an
@@ -611,6 +695,12 @@ def upload_items(
             retries = 0
             step_deadline = clock() + config.timeout_s
             progress_deadline = clock() + config.stall_s
+            continue
+        if result == _ERROR and in_items and highest < count - 1:
+            # Maybe PX4's "busy" answer to a duplicate of our MISSION_COUNT while it goes on
+            # with our transfer (see module doc): decided by what the vehicle does next.
+            if held_error is None:
+                held_error = (result, highest, now + config.timeout_s, s.recent_text())
             continue
         if not in_items:
             s.wait_text(re.compile("."), since=count_sent_at)  # let an explanation arrive
@@ -684,7 +774,8 @@ def download_items(
         if message is None:
             step = "MISSION_COUNT" if count is None else f"MISSION_ITEM seq {expected}"
             seq = None if count is None else expected
-            if now >= progress_deadline or retries >= config.max_retries:
+            budget = config.max_retries if count is None else config.item_retries
+            if now >= progress_deadline or retries >= budget:
                 raise s.timeout(step, seq, retries)
             retries += 1
             total_retries += 1
@@ -714,6 +805,9 @@ def download_items(
             result = int(message.type)
             if result == _ACCEPTED:
                 continue  # nothing in a download is acknowledged by the vehicle: stale
+            # PX4 sends the ACK first, then the STATUSTEXT that says why ("Req. WP was
+            # unexpected"): give the explanation a moment to arrive.
+            s.wait_text(re.compile("."), since=now)
             raise s.rejected(result, expected if count is not None else None)
 
         # MISSION_ITEM_INT / MISSION_ITEM
@@ -743,6 +837,45 @@ def download_items(
         last_sent = request(len(received))
         s.send(last_sent)
         step_deadline = now + step_timeout
+
+
+_QUIET_TYPES = frozenset(
+    {
+        "MISSION_COUNT",
+        "MISSION_REQUEST_INT",
+        "MISSION_REQUEST",
+        "MISSION_ITEM_INT",
+        "MISSION_ITEM",
+        "MISSION_ACK",
+    }
+)
+
+
+def wait_until_quiet(
+    transport: Transport,
+    *,
+    target: Target,
+    mission_type: int,
+    quiet_s: float,
+    limit_s: float,
+    clock: Clock = time.monotonic,
+    cancel=None,
+) -> float:
+    """Receive until the vehicle has sent nothing of the mission protocol for `mission_type` in
+    `quiet_s` seconds, or `limit_s` seconds passed; return the seconds waited.
+
+    Used before retrying a readback: an ArduPilot upload restarted by a late duplicate of our
+    MISSION_COUNT keeps re-requesting items (and denies downloads) until it times out, and a
+    PX4 that aborted a download may still have items in flight. Nothing is sent.
+    """
+    config = TransferConfig()
+    s = _Session(transport, target, clock, config, cancel, "wait", _mission_type(mission_type))
+    start = clock()
+    limit = start + limit_s
+    quiet_until = start + quiet_s
+    while s.next(min(quiet_until, limit), _QUIET_TYPES) is not None:
+        quiet_until = clock() + quiet_s
+    return clock() - start
 
 
 def clear_items(

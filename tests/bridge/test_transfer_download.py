@@ -92,7 +92,7 @@ def test_download_fails_with_timeout_after_retries_exhausted():
     clock, vehicle, target = rig()
     vehicle.stored[0] = list(make_items(3))
     vehicle.drop_down.append([kind("MISSION_ITEM_INT", seq=2), 10**6])
-    config = TransferConfig(item_timeout_s=0.1, max_retries=3)
+    config = TransferConfig(item_timeout_s=0.1, max_retries=3, item_retries=3)
     with pytest.raises(TransferTimeout) as info:
         download_items(vehicle, target=target, clock=clock, config=config)
     err = info.value

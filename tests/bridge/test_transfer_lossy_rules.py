@@ -1,0 +1,222 @@
+"""The rules that make transfers survive lossy, duplicating, reordering links (fake clock).
+
+Each test scripts one situation the loss sweep found: PX4's "busy" ACK to a duplicate of our
+MISSION_COUNT, ArduPilot restarting an upload from seq 0, an item lost many times in a row during
+a download, and a vehicle ending (or denying) the verifying download.
+"""
+
+from __future__ import annotations
+
+import pytest
+from gcs_fakes import kind, make_items, rig
+
+from mavlink_bridge._mavlink import mavlink
+from mavlink_bridge.client import MissionClient
+from mavlink_bridge.errors import (
+    BridgeValueError,
+    MissionDenied,
+    MissionResultError,
+    TransferTimeout,
+)
+from mavlink_bridge.link import VehicleInfo
+from mavlink_bridge.transfer import TransferConfig, download_items, upload_items
+from missions.mission import HomePosition, Mission
+
+ERROR = mavlink.MAV_MISSION_ERROR
+HOME = HomePosition(lat_deg=47.3977, lon_deg=8.5456, alt_amsl_m=488.0)
+
+
+def _busy_once_at(seq: int, *, then_continue: bool):
+    """MISSION_ITEM_INT handler: PX4's answer to a duplicated MISSION_COUNT arriving while item
+    `seq` is outstanding ("WPM: REJ. CMD: Busy" + ERROR), then either carry on with the
+    transfer (what PX4 does) or go idle (a vehicle that really ended it)."""
+    fired: list[bool] = []
+
+    def on_item(v, message):
+        if message.seq == seq and not fired:
+            fired.append(True)
+            v.text("WPM: REJ. CMD: Busy", delay_s=0.0)
+            v.ack(ERROR, message.mission_type, delay_s=0.0)
+            if not then_continue:
+                v.upload = None
+                return
+        type(v).on_mission_item_int(v, message)
+
+    return on_item
+
+
+def test_error_ack_followed_by_next_request_is_not_the_end_of_upload():
+    clock, vehicle, target = rig()
+    vehicle.handlers["MISSION_ITEM_INT"] = _busy_once_at(2, then_continue=True)
+    items = make_items(6)
+    result = upload_items(vehicle, items, target=target, clock=clock, firmware="px4")
+    assert tuple(vehicle.stored[0]) == items and result.count == 6
+    (note,) = result.ignored_acks
+    assert "MAV_MISSION_ERROR" in note and "item 2" in note and "item 3" in note
+    assert "Busy" in note
+
+
+def test_error_ack_without_a_later_request_is_the_typed_rejection():
+    clock, vehicle, target = rig()
+    vehicle.handlers["MISSION_ITEM_INT"] = _busy_once_at(2, then_continue=False)
+    # A stale duplicate of the request for item 2 after the ACK proves nothing.
+    vehicle.dup_down.append([kind("MISSION_REQUEST_INT", seq=2), 1])
+    config = TransferConfig(timeout_s=0.5)
+    t0 = clock()
+    with pytest.raises(MissionResultError) as info:
+        upload_items(vehicle, make_items(6), target=target, clock=clock, config=config)
+    assert info.value.seq == 2 and info.value.vehicle_text == "WPM: REJ. CMD: Busy"
+    # Decided one step timeout after the ACK, not at the stall bound.
+    assert clock() - t0 == pytest.approx(0.5, abs=0.15)
+
+
+def test_error_ack_for_the_last_item_is_not_held():
+    # With no item left to request, nothing could show the vehicle is still in our transfer.
+    clock, vehicle, target = rig()
+    vehicle.handlers["MISSION_ITEM_INT"] = _busy_once_at(3, then_continue=False)
+    t0 = clock()
+    with pytest.raises(MissionResultError) as info:
+        upload_items(vehicle, make_items(4), target=target, clock=clock)
+    assert info.value.seq == 3 and clock() - t0 < 0.2
+
+
+def test_ardupilot_restart_from_seq_0_is_answered_and_is_progress():
+    # ArduPilot restarts the upload on a second MISSION_COUNT from the same GCS and requests
+    # from seq 0 again. Re-doing 15 items takes longer than the stall bound; the restarted
+    # requests moving forward are progress, so the upload completes.
+    clock, vehicle, target = rig(deprecated_requests=True, reply_delay_s=0.1, rerequest_s=None)
+    default = type(vehicle).on_mission_item_int
+    restarted: list[bool] = []
+
+    def on_item(v, message):
+        if message.seq == 15 and not restarted:
+            restarted.append(True)
+            v.upload = {"type": 0, "count": v.upload["count"], "next": 0, "items": []}
+            v._request(0)
+            return
+        default(v, message)
+
+    vehicle.handlers["MISSION_ITEM_INT"] = on_item
+    config = TransferConfig(timeout_s=0.5, max_retries=1)  # stall bound 1.0 s
+    items = make_items(20)
+    result = upload_items(
+        vehicle, items, target=target, clock=clock, config=config, firmware="ardupilot"
+    )
+    assert tuple(vehicle.stored[0]) == items and result.count == 20
+    assert [m.seq for m in vehicle.sent_of("MISSION_ITEM_INT")].count(0) == 2
+
+
+def test_download_item_lost_more_than_five_times_is_still_fetched():
+    clock, vehicle, target = rig()
+    items = make_items(4)
+    vehicle.stored[0] = list(items)
+    vehicle.drop_down.append([kind("MISSION_ITEM_INT", seq=2), 9])
+    result = download_items(vehicle, target=target, clock=clock)
+    assert result.items == items and result.retries == 9
+
+
+def test_download_item_retries_are_bounded_by_item_retries():
+    clock, vehicle, target = rig()
+    vehicle.stored[0] = list(make_items(3))
+    vehicle.drop_down.append([kind("MISSION_ITEM_INT", seq=1), 10**6])
+    with pytest.raises(TransferTimeout) as info:
+        download_items(vehicle, target=target, clock=clock)
+    assert (info.value.seq, info.value.retries) == (1, TransferConfig().item_retries)
+
+
+@pytest.mark.parametrize(
+    "field, value", [("item_retries", -1), ("readback_attempts", 0), ("readback_attempts", 1.5)]
+)
+def test_transfer_config_checks_the_new_limits(field, value):
+    with pytest.raises(BridgeValueError):
+        TransferConfig(**{field: value})
+
+
+# -- readback retries (MissionClient) ---------------------------------------------------------
+
+
+def _px4_link(**options):
+    clock, vehicle, target = rig(**options)
+    vehicle.target = target
+    vehicle.vehicle = VehicleInfo(
+        system=1, component=1, autopilot=12, vehicle_type=2, firmware="px4"
+    )
+    return clock, vehicle
+
+
+def _plan(n: int = 5) -> Mission:
+    return Mission(items=make_items(n), firmware="px4", planned_home=HOME)
+
+
+def _abort_download_at(seq: int, times: int):
+    """MISSION_REQUEST_INT handler: PX4 ending a download ("Req. WP was unexpected" + ERROR),
+    as it does when a stale duplicate of an old request reaches it, the first `times` times."""
+    left = [times]
+
+    def on_request(v, message):
+        if message.seq == seq and left[0] > 0:
+            left[0] -= 1
+            v.ack(ERROR, message.mission_type, delay_s=0.0)
+            v.text("WPM: REJ. CMD: Req. WP was unexpected", delay_s=0.0)
+            return
+        type(v).on_mission_request_int(v, message)
+
+    return on_request
+
+
+def test_readback_is_retried_after_vehicle_aborts_download():
+    clock, link = _px4_link()
+    link.handlers["MISSION_REQUEST_INT"] = _abort_download_at(2, times=1)
+    result = MissionClient(link, clock=clock).upload(_plan())
+    assert result.verified and result.readback_attempts == 2
+    (reason,) = result.readback_errors
+    assert reason.startswith("MissionResultError") and "Req. WP was unexpected" in reason
+    assert len(link.sent_of("MISSION_REQUEST_LIST")) == 2
+
+
+def test_readback_attempts_are_bounded_and_the_last_error_is_raised():
+    clock, link = _px4_link()
+    link.handlers["MISSION_REQUEST_INT"] = _abort_download_at(1, times=10**6)
+    config = TransferConfig(readback_attempts=3)
+    with pytest.raises(MissionResultError) as info:
+        MissionClient(link, clock=clock, config=config).upload(_plan())
+    assert "readback attempt 3 of 3" in str(info.value)
+    assert len(link.sent_of("MISSION_REQUEST_LIST")) == 3
+
+
+def test_readback_waits_out_an_upload_the_vehicle_restarted_before_asking_again():
+    # ArduPilot: a late duplicate of our MISSION_COUNT starts a new upload after ours was
+    # accepted; until it times out (re-requesting item 0 every second, then CANCELLED), every
+    # MISSION_REQUEST_LIST is DENIED.
+    clock, link = _px4_link()
+    phantom: list[float] = []
+
+    def on_request_list(v, message):
+        if not phantom:
+            v.ack(mavlink.MAV_MISSION_DENIED, message.mission_type, delay_s=0.0)
+            for k in range(8):
+                request = mavlink.MAVLink_mission_request_message(255, 190, 0, 0)
+                v.reply(request, delay_s=0.05 + 1.0 * k)
+            v.ack(mavlink.MAV_MISSION_OPERATION_CANCELLED, 0, delay_s=8.05)
+            phantom.append(clock() + 8.05)
+            return
+        type(v).on_mission_request_list(v, message)
+
+    link.handlers["MISSION_REQUEST_LIST"] = on_request_list
+    result = MissionClient(link, clock=clock).upload(_plan())
+    assert result.verified and result.readback_attempts == 2
+    assert result.readback_errors[0].startswith("MissionDenied")
+    lists = [m for m in link.sent if m.get_type() == "MISSION_REQUEST_LIST"]
+    assert len(lists) == 2
+    # Asked again only after the vehicle was quiet for 2 x timeout_s after its last message.
+    assert clock() >= phantom[0] + 2 * TransferConfig().timeout_s
+
+
+def test_readback_denied_on_every_attempt_is_typed():
+    clock, link = _px4_link()
+    link.handlers["MISSION_REQUEST_LIST"] = lambda v, m: v.ack(
+        mavlink.MAV_MISSION_DENIED, m.mission_type, delay_s=0.0
+    )
+    with pytest.raises(MissionDenied):
+        MissionClient(link, clock=clock).upload(_plan())
+    assert len(link.sent_of("MISSION_REQUEST_LIST")) == TransferConfig().readback_attempts
