@@ -70,17 +70,21 @@ def _px4_param(how: str, value: float) -> float:
 
 def px4_firmware_readback(item: MissionItem) -> MissionItem:
     """What PX4 returns (to MISSION_REQUEST_INT) for an uploaded `item`."""
-    if item.frame == 2:  # no coordinates: params[0..6] kept as float32 / double
+    if item.frame == 2:  # no coordinates: x / y / z in mission_item_s float params[4..6]
         return replace(
             item, param1=float(_F32(item.param1)), param2=float(_F32(item.param2)),
             param3=float(_F32(item.param3)), param4=float(_F32(item.param4)),
-            z=float(_F32(item.z)),
+            x=round(float(_F32(item.x))), y=round(float(_F32(item.y))), z=float(_F32(item.z)),
         )  # fmt: skip
     keep = _PX4_KEEP.get(item.command, {})
     params = [
         _px4_param(keep[i + 1], p) if (i + 1) in keep else 0.0 for i, p in enumerate(item.params)
     ]
     frame = 6 if item.frame in (3, 6) else 5
+    if item.mission_type == 1:
+        # send_mission_item re-reads a fence point into a zeroed mission_item_s:
+        # altitude_is_relative is false, so it always answers GLOBAL_INT.
+        frame = 5
     return replace(
         item, frame=frame, param1=params[0], param2=params[1], param3=params[2],
         param4=params[3], z=float(_F32(item.z)),
@@ -108,7 +112,11 @@ _AP_KEEP = {
     189: {},
     201: {1: "u16"},
 }
-_AP_LOCATION = frozenset({16, 17, 18, 19, 21, 22, 30, 31, 82, 84, 85, 94, 179, 195, 201})
+# AP_Mission::stored_in_location (195 kept from the original model; newer releases only).
+_AP_LOCATION = frozenset(
+    {16, 17, 18, 19, 21, 22, 30, 31, 82, 84, 85, 92, 94, 179, 189, 191, 195, 201}
+)
+_FLT_EPSILON = float(np.finfo(np.float32).eps)
 _AP_FRAME = {0: 0, 5: 0, 3: 3, 6: 3, 10: 10, 11: 10}
 
 
@@ -124,15 +132,19 @@ def _ap_param(how: str, value: float) -> float:
         return -magnitude if value < 0 else magnitude
     if how == "sign":
         return -1.0 if value < 0 else 1.0
-    if how == "land_yaw":
-        return -1.0 if value < 0 else 1.0
+    if how == "land_yaw":  # loiter_ccw = is_negative(p4), i.e. p4 <= -FLT_EPSILON
+        return -1.0 if value <= -_FLT_EPSILON else 1.0
     if how == "bool":
         return 1.0 if value > 0 else 0.0
     return float(_F32(value))
 
 
 def ardupilot_firmware_readback(item: MissionItem) -> MissionItem:
-    """What ArduCopter returns for an uploaded mission `item` (mission type 0)."""
+    """What ArduCopter returns for an uploaded `item` of any mission type."""
+    if item.mission_type == 1:
+        return _ardupilot_fence_readback(item)
+    if item.mission_type == 2:
+        return _ardupilot_rally_readback(item)
     keep = _AP_KEEP.get(item.command)
     if keep is None:  # generic: params as float32, NaN -> 0
         params = [0.0 if math.isnan(p) else float(_F32(p)) for p in item.params]
@@ -150,4 +162,29 @@ def ardupilot_firmware_readback(item: MissionItem) -> MissionItem:
     return replace(
         item, frame=frame, current=0, autocontinue=1, param1=params[0], param2=params[1],
         param3=params[2], param4=params[3], x=x, y=y, z=z,
+    )  # fmt: skip
+
+
+def _ardupilot_fence_readback(item: MissionItem) -> MissionItem:
+    # MissionItemProtocol_Fence: AC_PolyFenceItem keeps the type, lat / lng and a uint8
+    # vertex count or a float radius; get_item fills a zeroed MISSION_ITEM_INT (frame 0,
+    # autocontinue 0, z = 0).
+    if item.command in (5001, 5002):
+        p1 = float(int(min(max(item.param1, 0.0), 255.0)))
+    elif item.command in (5003, 5004):
+        p1 = float(_F32(item.param1))
+    else:
+        p1 = 0.0
+    return replace(
+        item, frame=0, current=0, autocontinue=0, param1=p1, param2=0.0, param3=0.0,
+        param4=0.0, z=0.0,
+    )  # fmt: skip
+
+
+def _ardupilot_rally_readback(item: MissionItem) -> MissionItem:
+    # MissionItemProtocol_Rally: RallyLocation.alt is int16 metres (ret.alt = cmd.z);
+    # get_item answers GLOBAL_RELATIVE_ALT with no params and autocontinue 0.
+    return replace(
+        item, frame=3, current=0, autocontinue=0, param1=0.0, param2=0.0, param3=0.0,
+        param4=0.0, z=float(math.trunc(float(_F32(item.z)))),
     )  # fmt: skip

@@ -545,14 +545,17 @@ class Px4MissionServer:
 # Commands whose location ArduPilot stores (frame matters, INT frames come back as float ones).
 _AP_LOCATION_COMMANDS = frozenset({16, 17, 18, 19, 21, 22, 30, 31, 82, 84, 85, 94, 5100})
 _AP_FRAME_ON_READBACK = {5: 0, 6: 3, 11: 10}
-# sanity_check_params: NaN is allowed in param4 (yaw) of these commands only.
-_AP_NAN_PARAM4_OK = frozenset({16, 21, 22, 84})
+# sanity_check_params: NaN is allowed in param4 (yaw) of these commands only, and in
+# param3 of NAV_VTOL_LAND (85).
+_AP_NAN_PARAM4_OK = frozenset({16, 21, 22, 84, 85})
 
 
 def ardupilot_check(item: MissionItem) -> int:
     """``MAV_MISSION_RESULT`` ArduPilot's ``mavlink_int_to_mission_cmd`` gives `item`."""
     for index, value in enumerate(item.params):
-        nan_ok = index == 3 and item.command in _AP_NAN_PARAM4_OK
+        nan_ok = (index == 3 and item.command in _AP_NAN_PARAM4_OK) or (
+            index == 2 and item.command == 85
+        )
         if math.isnan(value) and not nan_ok:
             return INVALID_PARAM1 + index
     if item.command in (0, 1):
@@ -631,8 +634,9 @@ class ArduPilotMissionServer:
         Before this time (the vehicle clock) mission storage is "initialising": MISSION_COUNT
         gets NO_SPACE and "Only 0 items are supported", as a real ArduPilot does after boot.
     mission_readback : callable, optional
-        Maps a received mission item to what ArduPilot stores; default `ardupilot_readback`
-        (the documented changes), stricter: `_vehicle_storage.ardupilot_firmware_readback`.
+        Maps a received item (any mission type) to what ArduPilot stores; default
+        `ardupilot_readback` (the documented changes), stricter:
+        `_vehicle_storage.ardupilot_firmware_readback`.
     """
 
     def __init__(
@@ -785,8 +789,7 @@ class ArduPilotMissionServer:
         else:
             result = ardupilot_check(item)
         if result == ACCEPTED:
-            convert = self._mission_readback if prot.mission_type == MISSION else ardupilot_readback
-            stored = convert(item)
+            stored = self._mission_readback(item)  # per mission type (fence, rally too)
             if prot.mission_type == MISSION and item.seq == 0:
                 stored = home_item(self._home())  # seq 0 is home, whatever was sent
             if prot.atomic:

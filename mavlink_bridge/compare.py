@@ -9,10 +9,28 @@ A readback is never bit-identical on a real autopilot. What may legitimately dif
 - Frames. PX4 answers with the ``_INT`` variant of a global frame (6 for 3, 5 for 0; see
   ``format_mavlink_mission_item``), ArduPilot with the float one (3 for 6): both mean the same.
 - ``current`` reflects the vehicle's current item, not the upload; it is not compared.
-- PX4 keeps only the params it uses (NAV_WAYPOINT p1, p2, p4; TAKEOFF p4; ...): the others
-  read back 0.0. It stores yaw in radians wrapped to [0, 2 pi), so -90 reads back as 270.
-- ArduPilot returns NaN params as 0.0, autocontinue always 1, NAV_WAYPOINT hold time (p1) in
-  whole seconds, and its home position at mission seq 0 (the upload had a placeholder).
+- Storage. Each firmware keeps only some fields of each command; what it keeps, and how, is
+  read off its source per command and mission type (`mavlink_bridge._readback_rules`):
+
+  - PX4 (``mavlink_mission.cpp``): a global-frame item keeps only the params the navigator
+    uses (NAV_WAYPOINT p1, p2, p4; TAKEOFF p4; LAND p2, p4; LOITER_UNLIM p3, p4; fence p1),
+    the others read back 0; yaw is stored in radians wrapped to [0, 2 pi), so -90 reads back
+    as 270; the vertex count is rounded to an integer; fence points come back in frame
+    GLOBAL_INT whatever frame they were sent in; x / y of a frame MISSION item pass through
+    a float32.
+  - ArduCopter (``AP_Mission.cpp``, ``MissionItemProtocol_Fence`` / ``_Rally``): a command
+    keeps a uint16 ``p1`` and a location or a small struct, so NAV_WAYPOINT keeps only its
+    hold time in whole seconds, TAKEOFF its pitch (no yaw), LAND only the sign of p4 (NaN
+    reads back +1), LOITER_UNLIM its radius in whole metres; altitudes are whole centimetres;
+    commands that are not locations (DO_CHANGE_SPEED, RTL) come back in frame 0 with
+    x = y = z = 0; autocontinue reads back 1 for mission items and 0 for fence and rally
+    items; fence items come back in frame 0 with z = 0; rally altitude is whole metres.
+    NaN params of commands without a rule come back 0.0; the home position sits at mission
+    seq 0 (the upload had a placeholder).
+
+  Each rule tolerates exactly the value the firmware would store for the value sent: a
+  kept param that changed, a coordinate of a location, an altitude beyond the storage
+  precision, a command, a count are mismatches.
 
 Everything else is a mismatch. Each tolerated difference is still reported (with its reason),
 so a caller can show the operator what the vehicle changed, e.g. autocontinue 0 -> 1.
@@ -26,8 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mavlink_bridge import _readback_rules as _rules
 from mavlink_bridge.errors import VerificationError, mission_type_name
-from missions.items import Command, Frame, MissionItem, MissionType
+from missions.items import Frame, MissionItem, MissionType
 
 __all__ = ["Comparison", "Difference", "compare_items", "verify_items"]
 
@@ -41,29 +60,6 @@ _SAME_FRAME = {
     11: Frame.GLOBAL_TERRAIN_ALT,
 }
 
-# PX4 mavlink_mission.cpp parse/format_mavlink_mission_item: params each positional command
-# keeps (1-based). Params not listed come back as 0.0. Non-positional items (frame MISSION)
-# keep all four.
-_PX4_STORED_PARAMS: dict[int, frozenset[int]] = {
-    Command.NAV_WAYPOINT: frozenset({1, 2, 4}),
-    Command.NAV_LOITER_UNLIM: frozenset({3, 4}),
-    19: frozenset({1, 2, 3, 4}),  # NAV_LOITER_TIME
-    Command.NAV_LAND: frozenset({2, 4}),
-    Command.NAV_TAKEOFF: frozenset({4}),
-    31: frozenset({1, 2, 4}),  # NAV_LOITER_TO_ALT
-    84: frozenset({4}),  # NAV_VTOL_TAKEOFF
-    85: frozenset({4}),  # NAV_VTOL_LAND
-    Command.NAV_FENCE_RETURN_POINT: frozenset(),
-    Command.NAV_FENCE_POLYGON_VERTEX_INCLUSION: frozenset({1}),
-    Command.NAV_FENCE_POLYGON_VERTEX_EXCLUSION: frozenset({1}),
-    Command.NAV_FENCE_CIRCLE_INCLUSION: frozenset({1}),
-    Command.NAV_FENCE_CIRCLE_EXCLUSION: frozenset({1}),
-    Command.NAV_RALLY_POINT: frozenset(),
-}
-# Positional commands whose p4 is a yaw angle PX4 stores as wrap_2pi(radians(p4)).
-_PX4_YAW_P4 = frozenset(
-    {Command.NAV_WAYPOINT, Command.NAV_LOITER_UNLIM, Command.NAV_LAND, Command.NAV_TAKEOFF, 84, 85}
-)
 _YAW_TOLERANCE_DEG = 1e-3  # float32 radians <-> degrees round trip is ~2e-5 deg
 _ARDUPILOT_ALT_TOLERANCE_M = 0.01  # Location.alt is int32 centimetres, assigned by truncation
 _POSITIONAL_FRAMES = frozenset(_SAME_FRAME)
@@ -132,27 +128,94 @@ def _degE7_float32_slack(value_degE7: int) -> int:
 
 
 def _param_difference(
-    sent_item: MissionItem, index: int, sent: float, read: float, firmware: str | None
+    sent_item: MissionItem,
+    index: int,
+    sent: float,
+    read: float,
+    firmware: str | None,
+    mission_type: int,
 ) -> tuple[bool, str]:
     """(tolerated, reason) for a param that differs after float32 rounding."""
     command = sent_item.command
     positional = sent_item.frame in _POSITIONAL_FRAMES
+    rule = _rules.param_rule(firmware, mission_type, command, positional)
+    who = _rules.firmware_label(firmware or "")
+    name = _rules.command_name(command)
+    if rule is not None:
+        how = rule.get(index)
+        if how is None:
+            if read == 0.0:
+                return True, f"{who} does not store param{index} of {name} (reads back 0)"
+            return False, ""
+        expected = _rules.stored_param(how, sent)
+        if how == "yaw":
+            if math.isfinite(expected) and math.isfinite(read):
+                delta = (expected - read + 180.0) % 360.0 - 180.0
+                if abs(delta) <= _YAW_TOLERANCE_DEG:
+                    return True, f"{who} stores {name} param{index} {_rules.describe(how)}"
+            return False, ""
+        if how != "f" and _same_f32(expected, read):
+            return True, f"{who} stores {name} param{index} {_rules.describe(how)}"
+        return False, ""
+    if firmware == "ardupilot" and math.isnan(sent) and read == 0.0:
+        return True, "ArduPilot returns NaN params as 0.0"
+    return False, ""
+
+
+def _autocontinue_difference(read: int, firmware, mission_type) -> tuple[bool, str]:
+    if firmware != "ardupilot":
+        return False, ""
+    if int(mission_type) == MissionType.MISSION:
+        # mission_cmd_to_mavlink_int sets autocontinue = 1; AP_Mission does not store it.
+        return read == 1, "ArduPilot always reads back autocontinue 1"
+    # Fence and rally get_item fill a zeroed MISSION_ITEM_INT and never set autocontinue.
+    return read == 0, "ArduPilot reads fence and rally items back with autocontinue 0"
+
+
+def _frame_difference(a: MissionItem, b: MissionItem, firmware, mission_type) -> tuple[bool, str]:
+    """(tolerated, reason) for a frame that differs."""
+    if _SAME_FRAME.get(a.frame) == b.frame:
+        return True, "same frame, float vs int encoding"
+    name = _rules.command_name(a.command)
     if firmware == "ardupilot":
-        if math.isnan(sent) and read == 0.0:
-            return True, "ArduPilot returns NaN params as 0.0"
-        hold_s = command == Command.NAV_WAYPOINT and index == 1 and math.isfinite(sent)
-        if hold_s and read == float(math.trunc(sent)):
-            return True, "ArduCopter stores NAV_WAYPOINT hold time in whole seconds"
-        if command == Command.NAV_WAYPOINT and index in (2, 3, 4) and read == 0.0:
-            return True, "ArduCopter ignores NAV_WAYPOINT param2-4 (uses WPNAV_RADIUS)"
-    if firmware == "px4" and positional:
-        stored = _PX4_STORED_PARAMS.get(command)
-        if stored is not None and index not in stored and read == 0.0:
-            return True, f"PX4 does not store param{index} of command {command}"
-        if index == 4 and command in _PX4_YAW_P4 and math.isfinite(sent) and math.isfinite(read):
-            delta = (sent - read + 180.0) % 360.0 - 180.0
-            if abs(delta) <= _YAW_TOLERANCE_DEG:
-                return True, "PX4 stores yaw wrapped to [0, 360) degrees"
+        keeps = _rules.ardupilot_keeps_location(mission_type, a.command)
+        if keeps is False and b.frame == Frame.GLOBAL:
+            return True, f"ArduPilot stores no frame for {name} (not a location): reads back 0"
+        if keeps and a.frame == Frame.MISSION and b.frame == Frame.GLOBAL:
+            return True, f"ArduPilot stores a frame MISSION {name} as GLOBAL (absolute altitude)"
+        fence = int(mission_type) == MissionType.FENCE
+        if fence and a.frame in _POSITIONAL_FRAMES and b.frame == Frame.GLOBAL:
+            return True, "ArduPilot fence items come back in frame GLOBAL (altitude unused)"
+    px4_fence = firmware == "px4" and int(mission_type) == MissionType.FENCE
+    if px4_fence and a.frame in _POSITIONAL_FRAMES and b.frame in (Frame.GLOBAL, 5):
+        return True, "PX4 re-reads fence points without an altitude reference: GLOBAL(_INT)"
+    return False, ""
+
+
+def _coordinate_difference(
+    a: MissionItem, name: str, sent: float, read: float, firmware, mission_type
+) -> tuple[bool, str]:
+    """(tolerated, reason) for an x / y / z that the firmware changed by its storage."""
+    cmd = _rules.command_name(a.command)
+    if firmware == "ardupilot":
+        mission = int(mission_type) == MissionType.MISSION
+        keeps = _rules.ardupilot_keeps_location(mission_type, a.command)
+        if keeps is False and read == 0:
+            return True, f"ArduPilot does not store {name} of {cmd} (not a location): reads 0"
+        if name == "z":
+            if mission and keeps is not False:
+                close = abs(_f32(sent) - read) <= _ARDUPILOT_ALT_TOLERANCE_M + 1e-6 * abs(sent)
+                if close:
+                    return True, "ArduPilot stores altitude in centimetres"
+            if int(mission_type) == MissionType.FENCE and read == 0.0:
+                return True, "ArduPilot fence items carry no altitude (z reads back 0)"
+            rally = int(mission_type) == MissionType.RALLY
+            if rally and math.isfinite(sent) and read == float(math.trunc(_f32(sent))):
+                return True, "ArduPilot stores rally altitude in whole metres (int16)"
+    # PX4 keeps x / y of a frame MISSION item in mission_item_s params[4..5], floats.
+    px4_float = firmware == "px4" and a.frame == Frame.MISSION and name in ("x", "y")
+    if px4_float and read == round(_f32(sent)):
+        return True, f"PX4 stores {name} of a frame MISSION item as float32"
     return False, ""
 
 
@@ -218,21 +281,13 @@ def compare_items(
         if a.mission_type != b.mission_type:
             add(seq, "mission_type", a.mission_type, b.mission_type, False)
         if a.frame != b.frame:
-            same = _SAME_FRAME.get(a.frame) == b.frame
-            add(seq, "frame", a.frame, b.frame, same, "same frame, float vs int encoding")
+            add(seq, "frame", a.frame, b.frame, *_frame_difference(a, b, firmware, mission_type))
         if a.autocontinue != b.autocontinue:
-            quirk = firmware == "ardupilot" and b.autocontinue == 1
-            add(
-                seq,
-                "autocontinue",
-                a.autocontinue,
-                b.autocontinue,
-                quirk,
-                "ArduPilot always reads back autocontinue 1",
-            )
+            add(seq, "autocontinue", a.autocontinue, b.autocontinue,
+                *_autocontinue_difference(b.autocontinue, firmware, mission_type))  # fmt: skip
         for index, (pa, pb) in enumerate(zip(a.params, b.params, strict=True), start=1):
             if not _same_f32(pa, pb):
-                tolerated, reason = _param_difference(a, index, pa, pb, firmware)
+                tolerated, reason = _param_difference(a, index, pa, pb, firmware, mission_type)
                 add(seq, f"param{index}", pa, pb, tolerated, reason)
         slack = 0
         for name in ("x", "y"):
@@ -240,17 +295,16 @@ def compare_items(
             if seq in float_items:
                 slack = _degE7_float32_slack(va) if a.frame in _POSITIONAL_FRAMES else 1
             if abs(va - vb) > slack:
-                add(seq, name, va, vb, False)
+                add(seq, name, va, vb, *_coordinate_difference(a, name, va, vb, firmware,
+                                                               mission_type))  # fmt: skip
             elif va != vb:
                 add(seq, name, va, vb, True, "float32 coordinates of a MISSION_ITEM reply")
         if not _same_f32(a.z, b.z):
-            close = abs(_f32(a.z) - b.z) <= _ARDUPILOT_ALT_TOLERANCE_M + 1e-6 * abs(a.z)
-            if firmware == "ardupilot" and close:
-                add(seq, "z", a.z, b.z, True, "ArduPilot stores altitude in centimetres")
-            elif seq in float_items and abs(_f32(a.z) - b.z) <= 1e-6 * max(1.0, abs(a.z)):
-                add(seq, "z", a.z, b.z, True, "float32 MISSION_ITEM")
-            else:
-                add(seq, "z", a.z, b.z, False)
+            tolerated, reason = _coordinate_difference(a, "z", a.z, b.z, firmware, mission_type)
+            if not tolerated and seq in float_items:
+                tolerated = abs(_f32(a.z) - b.z) <= 1e-6 * max(1.0, abs(a.z))
+                reason = "float32 MISSION_ITEM"
+            add(seq, "z", a.z, b.z, tolerated, reason if tolerated else "")
     return Comparison(mission_type=int(mission_type), differences=tuple(differences))
 
 

@@ -7,11 +7,20 @@ import contextlib
 import math
 import threading
 import time
+from dataclasses import replace
 
 import pytest
+from builder_world import builder_mission
 
+from mavlink_bridge import loopback
 from mavlink_bridge.client import MissionClient, clear_mission, download_mission, upload_mission
-from mavlink_bridge.errors import MissionRejected, TransferTimeout, VehicleNotReady
+from mavlink_bridge.errors import (
+    InvalidParamError,
+    MissionRejected,
+    TransferTimeout,
+    VehicleNotReady,
+    VerificationError,
+)
 from mavlink_bridge.link import connect
 from mavlink_bridge.loopback import LoopbackAutopilot
 from mavlink_bridge.relay import FaultyRelay
@@ -208,3 +217,109 @@ def test_px4_rejects_a_two_vertex_fence_with_a_typed_error_and_keeps_the_mission
         assert info.value.mission_type == 1 and info.value.seq in (0, 1)
         assert "fence" in str(info.value)
         assert [i.x for i in vehicle.stored(0)] == [i.x for i in old.items]
+
+
+# --- builder missions against the firmware storage model (readback="firmware") ---
+
+BUILDER_CASES = [
+    pytest.param(flavour, end_action, id=f"{flavour}-{end_action}")
+    for flavour in ("px4", "ardupilot")
+    for end_action in ("land", "rtl", "loiter")
+]
+
+
+@pytest.mark.parametrize(("flavour", "end_action"), BUILDER_CASES)
+@pytest.mark.parametrize("profile", PROFILES)
+def test_builder_mission_verifies_against_what_the_firmware_really_stores(
+    profile, flavour, end_action
+):
+    mission = builder_mission(flavour, end_action)
+    plan = mission.for_firmware(profile)
+    loiter = next((i for i in plan.items if i.command == 17), None)
+    if profile == "ardupilot" and loiter is not None and math.isnan(loiter.param4):
+        # AP_Mission::sanity_check_params allows a NaN param4 only for NAV_WAYPOINT, LAND,
+        # TAKEOFF and VTOL_TAKEOFF / _LAND: a real ArduCopter refuses this LOITER_UNLIM. The
+        # builder should write 0 there (ArduCopter does not store the loiter yaw anyway).
+        with vehicle_and_link(profile, readback="firmware") as (vehicle, link):
+            with pytest.raises(InvalidParamError) as info:
+                upload_mission(link, mission)
+            assert (info.value.seq, info.value.param) == (loiter.seq, 4)
+            assert vehicle.stored(1) == ()  # the fence was not reached
+        return
+    with vehicle_and_link(profile, readback="firmware") as (vehicle, link):
+        result = upload_mission(link, mission)
+        assert result.verified and all(c.ok for c in result.comparisons)
+        stored = vehicle.stored(0)
+        assert len(stored) == len(plan.items) and len(vehicle.stored(1)) == len(plan.fence)
+    tolerated = {(c.mission_type, d.field) for c in result.comparisons for d in c.tolerated}
+    # The vehicle did change the items: verify had to tolerate each change by its rule.
+    if profile == "ardupilot":
+        speed = next(i.seq for i in plan.items if i.command == 178)
+        assert (stored[speed].frame, stored[speed].x, stored[speed].z) == (0, 0, 0.0)
+        assert {(0, "frame"), (0, "param2"), (0, "z"), (1, "autocontinue")} <= tolerated
+        if end_action == "land":
+            assert stored[-1].param4 == 1.0 and (0, "param4") in tolerated
+    else:
+        assert (1, "frame") in tolerated  # fence points come back in GLOBAL_INT
+        assert all(i.frame in (2, 5, 6) for i in stored)
+
+
+def _corrupting(model, seq, change):
+    """A firmware readback model that stores mission item `seq` changed by `change`."""
+
+    def readback(item):
+        stored = model(item)
+        return change(stored) if item.mission_type == 0 and item.seq == seq else stored
+
+    return readback
+
+
+@pytest.mark.parametrize(
+    ("field", "change"),
+    [
+        ("x", lambda i: replace(i, x=i.x ^ 1)),  # one flipped bit: 1e-7 deg, ~1 cm
+        ("y", lambda i: replace(i, y=-i.y)),
+        ("z", lambda i: replace(i, z=i.z + 1.0)),
+        ("param1", lambda i: replace(i, param1=i.param1 + 1.0)),  # hold time
+        ("command", lambda i: replace(i, command=17)),
+    ],
+)
+@pytest.mark.parametrize("profile", PROFILES)
+def test_a_corrupted_firmware_readback_names_seq_and_field(profile, field, change, monkeypatch):
+    mission = builder_mission("px4", "land")
+    plan = mission.for_firmware(profile)
+    seq = next(i.seq for i in plan.items if i.command == 16 and i.seq > 0)  # not home
+    name = f"{profile}_firmware_readback"
+    monkeypatch.setattr(loopback, name, _corrupting(getattr(loopback, name), seq, change))
+    with (
+        vehicle_and_link(profile, readback="firmware") as (_, link),
+        pytest.raises(VerificationError) as info,
+    ):
+        upload_mission(link, mission)
+    err = info.value
+    assert (err.mission_type, err.seq, err.field) == (0, seq, field)
+    assert f"item {seq}" in str(err) and field in str(err)
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_an_item_the_vehicle_dropped_is_a_verification_error(profile):
+    mission = builder_mission("px4", "rtl")
+    plan = mission.for_firmware(profile)
+    last = plan.items[-1].seq
+    with vehicle_and_link(profile, readback="firmware") as (vehicle, link):
+        store = vehicle.missions
+        replace_items, write_item = store.replace_items, store.write_item
+
+        def dropping_replace(kind, items, **kw):  # PX4 stores the whole list at the end
+            return replace_items(kind, items[:-1] if kind == 0 and items else items, **kw)
+
+        def dropping_write(kind, item):  # ArduPilot stores item by item
+            return True if kind == 0 and item.seq == last else write_item(kind, item)
+
+        store.replace_items, store.write_item = dropping_replace, dropping_write
+        with pytest.raises(VerificationError) as info:
+            upload_mission(link, mission)
+    err = info.value
+    assert (err.mission_type, err.field, err.sent, err.read) == (
+        0, "count", len(plan.items), len(plan.items) - 1,
+    )  # fmt: skip

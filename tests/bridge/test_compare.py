@@ -7,9 +7,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from builder_world import all_builder_missions
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mavlink_bridge._vehicle_storage import ardupilot_firmware_readback, px4_firmware_readback
 from mavlink_bridge.compare import compare_items, verify_items
 from mavlink_bridge.errors import VerificationError
 from missions.items import MissionItem
@@ -199,3 +201,139 @@ def test_mismatch_lists_every_real_difference():
         verify_items(sent, read)
     assert [(d.seq, d.field) for d in info.value.mismatches] == [(0, "x"), (2, "z")]
     assert "and 1 more" in str(info.value)
+
+
+# --- per-command storage, as read off PX4 mavlink_mission.cpp and ArduPilot AP_Mission.cpp ---
+
+TAKEOFF = MissionItem(seq=1, frame=6, command=22, param4=NAN, x=473977420, y=85455940, z=6.0)
+SPEED = MissionItem(seq=2, frame=2, command=178, param1=1.0, param2=4.0, param3=-1.0)
+LAND = MissionItem(seq=3, frame=6, command=21, param4=NAN, x=473977420, y=85455940)
+RTL = MissionItem(seq=3, frame=2, command=20)
+LOITER = MissionItem(seq=3, frame=6, command=17, param3=2.5, param4=NAN, x=473977420, y=1, z=9.0)
+HOME0 = wp(0)
+
+
+def ardupilot(sent, read, mission_type=0):
+    if mission_type == 0:
+        sent, read = [HOME0, *sent], [HOME0, *read]
+    return compare_items(sent, read, firmware="ardupilot", mission_type=mission_type)
+
+
+def test_ardupilot_non_location_commands_come_back_in_frame_0_with_no_coordinates():
+    for sent in (SPEED, RTL):
+        read = replace(sent, frame=0)
+        result = ardupilot([sent], [read])
+        assert result.ok and fields_of(result, tolerated=True) == ["frame"]
+        assert "not a location" in result.tolerated[0].reason
+    # x / y / z of a non-location command are not stored: they read back 0 ...
+    odd = replace(SPEED, x=5, z=3.0)
+    assert ardupilot([odd], [replace(odd, frame=0, x=0, z=0.0)]).ok
+    # ... but any other value is a corruption, and so is a changed speed.
+    assert not ardupilot([odd], [replace(odd, frame=0, x=6)]).ok
+    assert not ardupilot([SPEED], [replace(SPEED, frame=0, param2=5.0)]).ok
+    # A location command in frame 0 is a different altitude reference, not a quirk.
+    assert not ardupilot([TAKEOFF], [replace(TAKEOFF, frame=0)]).ok
+
+
+def test_ardupilot_land_param4_is_a_direction_flag():
+    result = ardupilot([LAND], [replace(LAND, param4=1.0)])  # NaN -> +1 (is_negative false)
+    assert result.ok and "direction" in result.tolerated[0].reason
+    assert ardupilot([replace(LAND, param4=-30.0)], [replace(LAND, param4=-1.0)]).ok
+    assert not ardupilot([LAND], [replace(LAND, param4=-1.0)]).ok
+    assert not ardupilot([LAND], [replace(LAND, param4=0.0)]).ok
+
+
+def test_ardupilot_takeoff_keeps_pitch_as_an_integer_and_no_yaw():
+    sent = replace(TAKEOFF, param1=15.9, param4=90.0)
+    result = ardupilot([sent], [replace(sent, param1=15.0, param4=0.0)])
+    assert result.ok and sorted(fields_of(result, tolerated=True)) == ["param1", "param4"]
+    assert not ardupilot([sent], [replace(sent, param1=16.0, param4=0.0)]).ok
+
+
+def test_ardupilot_loiter_radius_in_whole_metres_with_its_sign():
+    assert ardupilot([LOITER], [replace(LOITER, param3=2.0, param4=0.0)]).ok
+    ccw = replace(LOITER, param3=-2.5)
+    assert ardupilot([ccw], [replace(ccw, param3=-2.0, param4=0.0)]).ok
+    assert not ardupilot([ccw], [replace(ccw, param3=2.0, param4=0.0)]).ok
+
+
+def test_ardupilot_fence_items_come_back_in_frame_0_without_altitude_or_autocontinue():
+    sent = MissionItem(seq=0, frame=6, command=5001, param1=4.0, x=473970000, y=85450000,
+                       z=5.0, mission_type=1)  # fmt: skip
+    read = replace(sent, frame=0, z=0.0, autocontinue=0)
+    result = ardupilot([sent], [read], mission_type=1)
+    assert result.ok and sorted(fields_of(result)) == ["autocontinue", "frame", "z"]
+    assert not ardupilot([sent], [replace(read, param1=3.0)], mission_type=1).ok
+    assert not ardupilot([sent], [replace(read, y=sent.y + 1)], mission_type=1).ok
+    # autocontinue 0 is ArduPilot's fence readback; 1 -> 0 in a mission is not.
+    assert not ardupilot([wp(1)], [wp(1, autocontinue=0)]).ok
+
+
+def test_ardupilot_rally_altitude_in_whole_metres():
+    sent = MissionItem(seq=0, frame=6, command=5100, x=473975000, y=85452000, z=15.7,
+                       mission_type=2)  # fmt: skip
+    read = replace(sent, frame=3, z=15.0, autocontinue=0)
+    assert ardupilot([sent], [read], mission_type=2).ok
+    assert not ardupilot([sent], [replace(read, z=14.0)], mission_type=2).ok
+    assert not ardupilot([sent], [replace(read, z=15.7 + 1)], mission_type=2).ok
+
+
+def test_px4_fence_points_come_back_in_global_int_and_round_the_vertex_count():
+    sent = MissionItem(seq=0, frame=6, command=5002, param1=3.0, x=473970000, y=85450000,
+                       mission_type=1)  # fmt: skip
+    result = compare_items([sent], [replace(sent, frame=5)], firmware="px4", mission_type=1)
+    assert result.ok and "altitude reference" in result.tolerated[0].reason
+    assert not compare_items([sent], [replace(sent, frame=5)], firmware="px4").ok  # mission
+    odd = replace(sent, param1=3.4)
+    assert compare_items([odd], [sent], firmware="px4", mission_type=1).ok  # uint16(p + 0.5)
+    assert not compare_items([odd], [replace(sent, param1=4.0)], firmware="px4",
+                             mission_type=1).ok  # fmt: skip
+
+
+def test_px4_frame_mission_coordinates_pass_through_float32_params():
+    sent = replace(SPEED, x=123456789)
+    read = replace(sent, x=round(float(np.float32(123456789))))
+    assert read.x != sent.x
+    assert compare_items([sent], [read], firmware="px4").ok
+    assert not compare_items([sent], [replace(sent, x=123456700)], firmware="px4").ok
+
+
+def _builder_missions():
+    return [mission for _, _, mission in all_builder_missions()]
+
+
+@pytest.mark.parametrize("vehicle", ["px4", "ardupilot"])
+def test_builder_missions_pass_against_the_firmware_storage_model(vehicle):
+    # The loopback's model (mavlink_bridge._vehicle_storage) is written separately from
+    # compare's rules: a differential check over every item the builder emits.
+    model = px4_firmware_readback if vehicle == "px4" else ardupilot_firmware_readback
+    for mission in _builder_missions():
+        plan = mission.for_firmware(vehicle)
+        for kind, items in ((0, plan.items), (1, plan.fence)):
+            assert items
+            read = [model(i) for i in items]
+            result = verify_items(items, read, firmware=vehicle, mission_type=kind)
+            assert result.ok
+            if vehicle == "ardupilot" and kind == 0:
+                assert "frame" in {d.field for d in result.tolerated if d.seq == 2}  # SPEED
+
+
+@pytest.mark.parametrize("vehicle", ["px4", "ardupilot"])
+@pytest.mark.parametrize(
+    ("field", "change"),
+    [("x", lambda i: replace(i, x=i.x + 1)), ("y", lambda i: replace(i, y=-i.y)),
+     ("z", lambda i: replace(i, z=i.z + 1.0)), ("param1", lambda i: replace(i, param1=9.0)),
+     ("command", lambda i: replace(i, command=17))],
+)  # fmt: skip
+def test_a_corrupted_builder_item_is_still_caught(vehicle, field, change):
+    model = px4_firmware_readback if vehicle == "px4" else ardupilot_firmware_readback
+    plan = _builder_missions()[0].for_firmware(vehicle)
+    read = [model(i) for i in plan.items]
+    target = next(i.seq for i in plan.items if i.command == 16 and i.seq > 0)  # not home
+    read[target] = change(read[target])
+    with pytest.raises(VerificationError) as info:
+        verify_items(plan.items, read, firmware=vehicle)
+    assert (info.value.seq, info.value.field) == (target, field)
+    with pytest.raises(VerificationError) as info:
+        verify_items(plan.items, read[:-1], firmware=vehicle)  # a dropped item
+    assert info.value.field == "count"

@@ -60,3 +60,31 @@ def test_firmware_readback_ardupilot_download_matches_model(raw_gcs):
         assert gcs.upload(items).type == 0
         back = gcs.download()
         assert back[1:] == [ardupilot_firmware_readback(i) for i in items[1:]]
+
+
+def test_px4_fence_points_come_back_in_global_int_and_frame_mission_xy_as_float32():
+    vertex = MissionItem(seq=0, frame=6, command=5001, param1=3.0, x=473970000, y=85450000,
+                         mission_type=1)  # fmt: skip
+    assert px4_firmware_readback(vertex).frame == 5  # zeroed altitude_is_relative
+    odd = MissionItem(seq=1, frame=2, command=178, param1=1, param2=5.0, x=123456789)
+    assert px4_firmware_readback(odd).x == round(float(np.float32(123456789)))
+
+
+def test_ardupilot_fence_and_rally_items_as_their_protocols_return_them():
+    vertex = MissionItem(seq=0, frame=6, command=5002, param1=4.0, param2=7.0, x=473970000,
+                         y=85450000, z=5.0, mission_type=1)  # fmt: skip
+    back = ardupilot_firmware_readback(vertex)
+    assert (back.frame, back.autocontinue, back.param1, back.param2, back.z) == (0, 0, 4.0, 0, 0)
+    assert (back.x, back.y) == (vertex.x, vertex.y)
+    rally = MissionItem(seq=0, frame=6, command=5100, x=473975000, y=85452000, z=15.7,
+                        mission_type=2)  # fmt: skip
+    back = ardupilot_firmware_readback(rally)
+    assert (back.frame, back.autocontinue, back.z) == (3, 0, 15.0)  # int16 metres
+
+
+def test_ardupilot_land_direction_uses_is_negative_and_do_land_start_keeps_its_location():
+    tiny = MissionItem(seq=1, frame=3, command=21, param4=-1e-9, x=473978000, y=85457000)
+    assert ardupilot_firmware_readback(tiny).param4 == 1.0  # -1e-9 > -FLT_EPSILON
+    land_start = MissionItem(seq=1, frame=3, command=189, x=473978000, y=85457000, z=30.0)
+    back = ardupilot_firmware_readback(land_start)
+    assert (back.frame, back.x, back.z) == (3, land_start.x, 30.0)  # stored_in_location
