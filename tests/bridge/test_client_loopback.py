@@ -323,3 +323,18 @@ def test_an_item_the_vehicle_dropped_is_a_verification_error(profile):
     assert (err.mission_type, err.field, err.sent, err.read) == (
         0, "count", len(plan.items), len(plan.items) - 1,
     )  # fmt: skip
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_fence_and_rally_verify_against_what_the_firmware_really_stores(profile):
+    mission = make_mission(4, fence=4, rally=2)
+    with vehicle_and_link(profile, readback="firmware") as (vehicle, link):
+        result = upload_mission(link, mission)
+        assert result.verified and all(c.ok for c in result.comparisons)
+        rally = vehicle.stored(2)
+    if profile == "ardupilot":
+        assert [(i.frame, i.autocontinue) for i in rally] == [(3, 0), (3, 0)]
+        reasons = {d.reason for c in result.comparisons for d in c.tolerated if c.mission_type}
+        assert "ArduPilot reads fence and rally items back with autocontinue 0" in reasons
+    else:
+        assert [i.frame for i in rally] == [6, 6]

@@ -337,3 +337,41 @@ def test_a_corrupted_builder_item_is_still_caught(vehicle, field, change):
     with pytest.raises(VerificationError) as info:
         verify_items(plan.items, read[:-1], firmware=vehicle)  # a dropped item
     assert info.value.field == "count"
+
+
+_finite = st.floats(min_value=-1000.0, max_value=1000.0, allow_nan=False, width=32)
+
+
+@st.composite
+def _items(draw, vehicle):
+    """Items the builder's commands can carry, as each firmware would accept them."""
+    command = draw(st.sampled_from([16, 17, 20, 21, 22, 178]))
+    located = command not in (20, 178)
+    # ArduPilot's sanity_check_params: NaN only in param4 of NAV_WAYPOINT / LAND / TAKEOFF.
+    nan_p4 = vehicle == "px4" or command in (16, 21, 22)
+    p4 = draw(st.one_of(_finite, st.just(NAN)) if nan_p4 else _finite)
+    return MissionItem(
+        seq=1, frame=draw(st.sampled_from([3, 6])) if located else 2, command=command,
+        param1=draw(st.floats(min_value=0.0, max_value=600.0, width=32)),
+        param2=draw(_finite), param3=draw(_finite), param4=p4,
+        x=draw(st.integers(-900_000_000, 900_000_000)) if located else 0,
+        y=draw(st.integers(-1_800_000_000, 1_800_000_000)) if located else 0,
+        z=draw(st.floats(min_value=-100.0, max_value=5000.0, width=32)) if located else 0.0,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("vehicle", ["px4", "ardupilot"])
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+def test_any_item_through_the_firmware_model_verifies_and_a_moved_one_does_not(vehicle, data):
+    item = data.draw(_items(vehicle))
+    model = px4_firmware_readback if vehicle == "px4" else ardupilot_firmware_readback
+    home = [HOME0] if vehicle == "ardupilot" else []
+    read = model(item)
+    assert compare_items([*home, item], [*home, read], firmware=vehicle).ok
+    if item.frame != 2:
+        delta = data.draw(st.integers(1, 10_000) | st.integers(-10_000, -1))
+        moved = replace(read, x=read.x + delta)
+        assert not compare_items([*home, item], [*home, moved], firmware=vehicle).ok
+        higher = replace(read, z=read.z + 0.5)
+        assert not compare_items([*home, item], [*home, higher], firmware=vehicle).ok
