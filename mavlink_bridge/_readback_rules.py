@@ -105,6 +105,7 @@ def command_name(command: int) -> str:
 
 
 def firmware_label(firmware: str) -> str:
+    """How a reason names the firmware."""
     return {"px4": "PX4", "ardupilot": "ArduPilot"}.get(firmware, firmware)
 
 
@@ -157,6 +158,7 @@ def _px4_yaw(deg: float) -> float:
 
 
 def describe(how: str) -> str:
+    """The storage `how` in words, for a tolerated difference's reason."""
     return _HOW[how]
 
 
