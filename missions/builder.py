@@ -265,8 +265,17 @@ def build_mission(
     if settings.end_action == "land":
         actions.append(Land(lat_deg=goal_lat, lon_deg=goal_lon))
     elif settings.end_action == "loiter":
+        # ArduPilot's AP_Mission::sanity_check_params refuses a NaN param4 on LOITER_UNLIM
+        # (MAV_MISSION_INVALID_PARAM4) and does not store the yaw anyway: write 0 there.
+        # PX4 keeps NaN, which means "keep the current heading".
+        loiter_yaw = 0.0 if settings.firmware == "ardupilot" else None
         actions.append(
-            LoiterUnlimited(lat_deg=goal_lat, lon_deg=goal_lon, alt_m=settings.cruise_alt_m)
+            LoiterUnlimited(
+                lat_deg=goal_lat,
+                lon_deg=goal_lon,
+                alt_m=settings.cruise_alt_m,
+                yaw_deg=loiter_yaw,
+            )
         )
     else:
         actions.append(ReturnToLaunch())

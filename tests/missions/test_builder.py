@@ -88,6 +88,9 @@ def test_every_item_field_is_pinned_for_both_flavours(firmware, shift, end_actio
         }[end_action],
     ]
     if firmware == "ardupilot":
+        if end_action == "loiter":
+            # ArduPilot refuses a NaN param4 on LOITER_UNLIM (sanity_check_params): yaw 0.
+            expected[-1] = (4, rel, 17, 0, 1, 0.0, 0.0, 0.0, 0.0, gx, gy, 12.0, 0)
         home = (0, int(Frame.GLOBAL), 16, 0, 1, 0.0, 0.0, 0.0, 0.0, sx, sy, 488.0, 0)
         expected = [home] + [(row[0] + 1, *row[1:]) for row in expected]
     assert len(mission.items) == len(expected)
