@@ -5,9 +5,12 @@ where the planner kept the full margin D (k = 1) and where a narrow passage forc
 towards the body radius (k = r / D).
 
 Rendering uses matplotlib's Agg canvas directly (no pyplot state, no display), so it is safe in
-threads, servers and CI. Maps larger than `max_pixels` on a side are block-downsampled for the
-raster (an obstacle anywhere in a block shows the block as obstacle) while every line is still
-drawn at full precision in cell coordinates.
+threads, servers and CI. The layout is computed here from the font sizes (`_Layout`) instead
+of by constrained layout plus a tight bounding box: those measure every text and draw the
+figure twice, which was most of the drawing time on a 512 x 512 map. Maps larger than
+`max_pixels` on a side are block-downsampled for the raster (an obstacle anywhere in a block
+shows the block as obstacle) while every line is still drawn at full precision in cell
+coordinates.
 """
 
 from __future__ import annotations
@@ -84,7 +87,69 @@ def _raster(inflated, max_pixels, norm, cmap):
     if opened.any():
         rgba[opened] = (1.0 - _OPENED_TINT) * cmap(norm(k[opened])) + _OPENED_TINT * np.array(_FREE)
     rgba[cat == _CAT_OBSTACLE] = _OBSTACLE
-    return rgba, f, bool(opened.any())
+    # 8-bit RGBA is what the PNG holds anyway, and matplotlib resamples it without first
+    # normalising a float copy (a quarter of the bytes of float64).
+    return (rgba * 255.0 + 0.5).astype(np.uint8), f, bool(opened.any())
+
+
+# Font sizes (points) of the figure's texts; `_Layout` sizes the margins from them.
+_FONT_PT = 10.0  # tick labels and axis labels (matplotlib's default)
+_TITLE_PT = 10.0
+_LEGEND_PT = 8.0
+_PT = 1.0 / 72.0  # inches per point
+_FIG_W_IN = 8.0
+_MAX_FIG_H_IN = 13.0
+_LEGEND_COLUMNS = 4
+
+
+class _Layout:
+    """Where the axes, colorbar and legend go, in inches, for a map of `h` x `w` cells.
+
+    Margins come from the font sizes: tick labels are at most ``len(str(h))`` digits wide,
+    one text line is about 1.25 x its point size high. The axes keep the map's aspect ratio
+    at the largest size the 8-inch-wide figure allows (height capped at 13 inches); the
+    figure is then exactly as high as its contents, so nothing needs cropping afterwards.
+    """
+
+    def __init__(self, h, w, *, title_lines, legend_entries, colorbar):
+        line = 1.25 * _FONT_PT * _PT
+        tick = (3.5 + 3.5) * _PT  # tick length + pad
+        digits = len(str(max(h - 1, 0)))
+        self.left = 0.12 + line + 4 * _PT + tick + digits * 0.6 * _FONT_PT * _PT
+        # Colorbar: gap, bar, tick labels "0.45", label.
+        self.cbar_gap, self.cbar_w = 0.22, 0.18
+        self.right = (self.cbar_gap + self.cbar_w + tick + 4 * 0.6 * _FONT_PT * _PT
+                      + 4 * _PT + line + 0.12) if colorbar else 0.25
+        self.top = 0.1 + title_lines * 1.25 * _TITLE_PT * _PT + 6 * _PT
+        rows = -(-legend_entries // _LEGEND_COLUMNS)
+        self.legend_h = rows * 1.6 * _LEGEND_PT * _PT + 0.12 if rows else 0.0
+        self.bottom = 0.1 + self.legend_h + 0.12 + tick + 2 * line + 4 * _PT
+        avail_w = _FIG_W_IN - self.left - self.right
+        avail_h = _MAX_FIG_H_IN - self.top - self.bottom
+        aspect = h / w
+        self.ax_w = min(avail_w, avail_h / aspect)
+        self.ax_h = self.ax_w * aspect
+        # A long thin strip still gets a readable colorbar: the body is at least this high.
+        self.body_h = max(self.ax_h, 1.6 if colorbar else 0.0)
+        self.fig_h = self.top + self.body_h + self.bottom
+        # Centre the axes (and colorbar) horizontally when the height cap made them narrow.
+        self.x0 = self.left + 0.5 * (avail_w - self.ax_w)
+        self.y0 = self.bottom + 0.5 * (self.body_h - self.ax_h)
+
+    def axes_rect(self):
+        return self._rect(self.x0, self.y0, self.ax_w, self.ax_h)
+
+    def colorbar_rect(self):
+        cbar_h = max(0.7 * self.body_h, min(1.6, self.body_h))
+        y = self.bottom + 0.5 * (self.body_h - cbar_h)
+        return self._rect(self.x0 + self.ax_w + self.cbar_gap, y, self.cbar_w, cbar_h)
+
+    def legend_anchor(self):
+        """Figure-fraction point the legend's lower centre sits on."""
+        return (0.5, 0.1 / self.fig_h)
+
+    def _rect(self, x, y, w, h):
+        return (x / _FIG_W_IN, y / self.fig_h, w / _FIG_W_IN, h / self.fig_h)
 
 
 def plot_plan(
@@ -143,13 +208,10 @@ def plot_plan(
     cmap = colormaps[_CMAP]
     rgba, factor, any_opened = _raster(inflated, max_pixels, norm, cmap)
 
-    aspect = h / w
-    fig_w = 8.0
-    # Axes about 6.3 in wide beside the colorbar; title, labels and legend take ~1.8 in.
-    fig_h = min(max(6.3 * aspect + 1.8, 3.5), 13.0)
-    fig = Figure(figsize=(fig_w, fig_h), dpi=dpi, layout="constrained")
+    # Sized and positioned at the end, when the title and the legend entries are known.
+    fig = Figure(figsize=(_FIG_W_IN, _FIG_W_IN), dpi=dpi)
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
+    ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     ax.imshow(
         rgba,
         extent=(-0.5, w - 0.5, h - 0.5, -0.5),
@@ -195,9 +257,12 @@ def plot_plan(
         elif cells is not None and len(cells):
             ends = np.asarray(cells, dtype=float).reshape(-1, 2)
         if ends is not None:
-            # Fixed sizes: the ends must stay findable on a 4096-cell map.
-            ax.plot(*ends[0], marker="^", ms=11, mfc="#2ca02c", mec="black", zorder=6)
-            ax.plot(*ends[-1], marker="*", ms=15, mfc="#ffd700", mec="black", zorder=6)
+            # Fixed sizes: the ends must stay findable on a 4096-cell map. Unclipped: a goal
+            # in the map's corner would otherwise be three quarters hidden.
+            ax.plot(*ends[0], marker="^", ms=11, mfc="#2ca02c", mec="black", zorder=6,
+                    clip_on=False)
+            ax.plot(*ends[-1], marker="*", ms=15, mfc="#ffd700", mec="black", zorder=6,
+                    clip_on=False)
             handles.append(Line2D([], [], ls="none", marker="^", mfc="#2ca02c", mec="black",
                                   ms=9, label="start"))
             handles.append(Line2D([], [], ls="none", marker="*", mfc="#ffd700", mec="black",
@@ -226,21 +291,30 @@ def plot_plan(
             title += f" - route {flown:.1f} m"
     if factor > 1:
         title += f"\n(raster shown at 1/{factor} resolution)"
-    ax.set_title(title, fontsize=10)
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)),
-               fontsize=8, framealpha=0.9)
-    if inflated.mode != "none":
+    # An explicit y: matplotlib otherwise measures the axis decorations on every draw to
+    # lift the title over top tick labels, which this figure does not have.
+    ax.set_title(title, fontsize=_TITLE_PT, y=1.0, pad=6.0)
+    colorbar = inflated.mode != "none"
+    layout = _Layout(h, w, title_lines=title.count("\n") + 1, legend_entries=len(handles),
+                     colorbar=colorbar)
+    fig.set_size_inches(_FIG_W_IN, layout.fig_h)
+    ax.set_position(layout.axes_rect())
+    fig.legend(handles=handles, loc="lower center", bbox_to_anchor=layout.legend_anchor(),
+               ncol=min(_LEGEND_COLUMNS, len(handles)), fontsize=_LEGEND_PT, framealpha=0.9)
+    if colorbar:
         from matplotlib.cm import ScalarMappable
 
         sm = ScalarMappable(norm=norm, cmap=cmap)
-        cbar = fig.colorbar(sm, ax=ax, shrink=0.7, location="right")
+        cbar = fig.colorbar(sm, cax=fig.add_axes(layout.colorbar_rect()))
         cbar.set_label("k (inflation coefficient)")
 
     directory = out.parent if str(out.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.1)
+            # zlib level 3 instead of PIL's 6: two thirds of the encoding time (33 -> 22 ms
+            # on a 512 x 512 map) for a file about 15 % larger.
+            fig.savefig(fh, format="png", dpi=dpi, pil_kwargs={"compress_level": 3})
         os.replace(tmp, out)
     except BaseException:
         if os.path.exists(tmp):
