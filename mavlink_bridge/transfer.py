@@ -540,7 +540,10 @@ def upload_items(
     total_retries = 0
     not_ready_since: float | None = None
     not_ready_attempts = 0
-    resent_last_item = False  # we repeated items[count - 1] after a timeout
+    # Items sent after the first send of items[count - 1] (-1: not sent yet). ArduPilot
+    # answers ERROR to an item that arrives after its upload ended, so an ERROR once this is
+    # >= 1 may be the answer to a repeat (timeout resend, or a duplicated / late request).
+    sends_after_last = -1
     last_request = -1  # seq of the latest request (a restarted upload goes back to 0)
     # An error ACK while items remain, held until the vehicle shows whether it ended our
     # transfer: (result, highest seq requested when it came, deadline, what it said).
@@ -573,7 +576,8 @@ def upload_items(
             retries += 1
             total_retries += 1
             s.send(last_sent)
-            resent_last_item = in_items and highest == count - 1
+            if sends_after_last >= 0:
+                sends_after_last += 1
             step_deadline = now + config.timeout_s
             if not in_items:
                 progress_deadline = now + config.stall_s
@@ -623,7 +627,10 @@ def upload_items(
                 items[seq], target_system=target.system, target_component=target.component
             )
             s.send(last_sent)
-            resent_last_item = False
+            if sends_after_last >= 0:
+                sends_after_last += 1
+            elif seq == count - 1:
+                sends_after_last = 0
             step_deadline = now + config.timeout_s
             continue
 
@@ -655,11 +662,13 @@ def upload_items(
         if result == _INVALID_SEQUENCE and in_items:
             # ArduPilot's answer to a duplicated item; the transfer goes on (see module doc).
             continue
-        if result == _ERROR and resent_last_item and firmware == "ardupilot":
-            # ArduPilot answers an item outside an upload with ERROR: this is the answer to our
-            # repeat of the last item, so its upload has ended and its final ACCEPTED was lost
-            # (or it gave up and its CANCELLED was lost). Not a success we may report, and not
-            # the vehicle rejecting the plan either; waiting longer cannot help.
+        if result == _ERROR and sends_after_last >= 1 and firmware == "ardupilot":
+            # ArduPilot answers an item outside an upload with ERROR: this is the answer to an
+            # item we sent after the last one (our timeout resend, or the answer to a duplicated
+            # or late request), so its upload has ended and its final ACCEPTED was lost (or it
+            # gave up and its CANCELLED was lost). Not a success we may report, and not the
+            # vehicle rejecting the plan either; waiting longer cannot help. (Should it have
+            # rejected the last item itself, the readback that must follow shows it.)
             raise FinalAckLost(
                 f"{mission_type_name(mission_type)} upload: every item was sent but the final "
                 "MISSION_ACK was lost (the vehicle answered our repeat of the last item with "

@@ -14,6 +14,7 @@ from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.client import MissionClient
 from mavlink_bridge.errors import (
     BridgeValueError,
+    FinalAckLost,
     MissionDenied,
     MissionResultError,
     TransferTimeout,
@@ -104,6 +105,26 @@ def test_ardupilot_restart_from_seq_0_is_answered_and_is_progress():
     )
     assert tuple(vehicle.stored[0]) == items and result.count == 20
     assert [m.seq for m in vehicle.sent_of("MISSION_ITEM_INT")].count(0) == 2
+
+
+def test_ardupilot_error_to_an_item_answering_a_duplicated_last_request_is_final_ack_lost():
+    # The request for the last item is duplicated: we answer both copies; the first completes
+    # the upload (its ACCEPTED is lost), ArduPilot answers the second with ERROR (no upload in
+    # progress). That is a lost final ACK for the readback to settle, not a rejection.
+    clock, vehicle, target = rig(deprecated_requests=True)
+    vehicle.dup_down.append([kind("MISSION_REQUEST", seq=2), 1])
+    vehicle.drop_down.append([kind("MISSION_ACK", type=mavlink.MAV_MISSION_ACCEPTED), 1])
+
+    def on_item(v, message):
+        if v.upload is None:
+            v.ack(ERROR, message.mission_type)
+        else:
+            type(v).on_mission_item_int(v, message)
+
+    vehicle.handlers["MISSION_ITEM_INT"] = on_item
+    with pytest.raises(FinalAckLost) as info:
+        upload_items(vehicle, make_items(3), target=target, clock=clock, firmware="ardupilot")
+    assert info.value.seq == 2 and len(vehicle.stored[0]) == 3
 
 
 def test_download_item_lost_more_than_five_times_is_still_fetched():
