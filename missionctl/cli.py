@@ -522,6 +522,11 @@ def _one_line(exc: BaseException) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``missionctl`` with `argv` (default ``sys.argv[1:]``) and return the exit code."""
     os.environ.setdefault("MPLBACKEND", "Agg")  # figures are files; never open a window
+    # One BLAS thread: no command does dense linear algebra, and OpenBLAS's idle workers
+    # (numpy and scipy each start a pool) spin for ~0.1 s at import, which on a busy 2-core
+    # machine is CPU taken from our own thread. Only effective before numpy is imported,
+    # i.e. for the console command; a user's setting wins.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = _build_parser()
     arguments = list(sys.argv[1:] if argv is None else argv)
     # --debug is accepted anywhere on the line, not only before the subcommand.
