@@ -22,11 +22,12 @@ REPO = Path(__file__).resolve().parents[2]
 # Run `main(argv)` in a fresh interpreter, then report the exit code, the top-level packages
 # and the mavlink_bridge modules that are loaded.
 _PROBE = """
-import json, sys
+import json, os, sys
 from missionctl.cli import main
 code = main(json.loads(sys.argv[1])) if len(sys.argv) > 1 else None
 loaded = sorted(m for m in sys.modules if "." not in m or m.startswith("mavlink_bridge."))
-print(json.dumps({"code": code, "loaded": loaded}))
+threads = len(os.listdir("/proc/self/task"))  # Linux: one entry per OS thread
+print(json.dumps({"code": code, "loaded": loaded, "threads": threads}))
 """
 
 MAP = """\
@@ -53,6 +54,14 @@ def probe(*argv: str) -> tuple[int | None, set[str], str]:
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout.strip().splitlines()[-1])
     return report["code"], set(report["loaded"]), done.stdout + done.stderr
+
+
+def probe_threads(*argv: str, env: dict) -> int:
+    done = subprocess.run([sys.executable, "-c", _PROBE, json.dumps(list(argv))],
+                          capture_output=True, text=True, cwd=REPO, env=env, timeout=120,
+                          check=False)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])["threads"]
 
 
 @pytest.fixture()
@@ -92,6 +101,15 @@ def test_plan_without_figure_loads_neither_pymavlink_nor_matplotlib(map_file, tm
     # Only the planning half of the pipeline: no link, client, loopback or transfers.
     bridge = {m for m in loaded if m.startswith("mavlink_bridge.")}
     assert bridge == {"mavlink_bridge.pipeline", "mavlink_bridge._plan_files"}
+
+
+def test_plan_runs_on_one_thread_unless_the_user_asks_for_blas_threads(map_file, tmp_path):
+    # OpenBLAS pools (numpy's and scipy's) would otherwise start idle workers that spin at
+    # import; the user's own OPENBLAS_NUM_THREADS still wins. (Threads as Linux lists them.)
+    argv = _plan_argv(map_file, tmp_path / "out", "--no-figure")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    assert probe_threads(*argv, env=env) == 1
+    assert probe_threads(*argv, env={**env, "OPENBLAS_NUM_THREADS": "3"}) > 1
 
 
 def test_plan_with_figure_loads_matplotlib_but_not_pymavlink(map_file, tmp_path):
