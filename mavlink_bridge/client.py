@@ -22,7 +22,9 @@ from mavlink_bridge.errors import (
     BridgeValueError,
     FinalAckLost,
     LinkError,
+    MissionCancelledByVehicle,
     MissionRejected,
+    MissionResultError,
     TransferTimeout,
 )
 from mavlink_bridge.transfer import (
@@ -80,6 +82,10 @@ class UploadResult:
         `TransferConfig.readback_attempts`).
     readback_errors : tuple of str
         Why the readbacks that were retried failed (error type and message), in order.
+    upload_errors : tuple of str
+        Why the upload attempts that were started again failed (see
+        `TransferConfig.upload_attempts`), in order; error ACKs a transfer found were not
+        its end are in each `TransferResult.ignored_acks`.
     """
 
     mission: Mission
@@ -92,6 +98,7 @@ class UploadResult:
     final_ack_lost: tuple[int, ...] = ()
     readback_attempts: int = 0
     readback_errors: tuple[str, ...] = ()
+    upload_errors: tuple[str, ...] = ()
 
     @property
     def items(self) -> int:
@@ -244,6 +251,7 @@ class MissionClient:
         offset = 0
         transfers: list[TransferResult] = []
         ack_lost: list[int] = []
+        upload_errors: list[str] = []
         for kind, items in parts:
             base = offset
 
@@ -254,15 +262,7 @@ class MissionClient:
             part_start = self.clock()
             try:
                 transfers.append(
-                    upload_items(
-                        self.link,
-                        items,
-                        mission_type=kind,
-                        progress=part_progress,
-                        cancel=cancel,
-                        firmware=self.firmware,
-                        **self._kw(),
-                    )
+                    self._upload_part(kind, items, part_progress, cancel, upload_errors)
                 )
             except FinalAckLost as lost:
                 # ArduPilot took every item but its ACK was lost. Only the readback below can
@@ -309,7 +309,50 @@ class MissionClient:
             final_ack_lost=tuple(ack_lost),
             readback_attempts=attempts,
             readback_errors=tuple(readback_errors),
+            upload_errors=tuple(upload_errors),
         )
+
+    def _wait_quiet(self, kind: int, cancel) -> None:
+        # Let the vehicle finish (or time out) whatever it is still doing for `kind` before we
+        # start again: quiet for 2 x timeout_s, at most stall_s more than that.
+        wait_until_quiet(
+            self.link,
+            target=self.target,
+            mission_type=kind,
+            quiet_s=2 * self.config.timeout_s,
+            limit_s=self.config.stall_s + 2 * self.config.timeout_s,
+            clock=self.clock,
+            cancel=cancel,
+        )
+
+    def _upload_part(self, kind: int, items, progress, cancel, errors: list[str]) -> TransferResult:
+        """Upload one mission type, started again (`TransferConfig.upload_attempts`) when the
+        link, not the plan, ended it: the vehicle's own give-up (CANCELLED) or
+        MAV_MISSION_ERROR (PX4's "busy", ArduPilot's answer to an item after it gave up).
+        Reasons are appended to `errors`."""
+        attempts = self.config.upload_attempts
+        attempt = 0
+        while True:
+            attempt += 1
+            try:
+                return upload_items(
+                    self.link,
+                    items,
+                    mission_type=kind,
+                    progress=progress,
+                    cancel=cancel,
+                    firmware=self.firmware,
+                    **self._kw(),
+                )
+            except (MissionCancelledByVehicle, MissionResultError) as exc:
+                # Not TransferTimeout: a vehicle that went silent will not answer a second
+                # attempt either, and the dead-link bound (stall_s) must hold.
+                if attempt == attempts:
+                    if attempts > 1:
+                        exc.args = (f"{exc.args[0]} (upload attempt {attempt} of {attempts})",)
+                    raise
+                errors.append(f"{type(exc).__name__}: {exc}")
+                self._wait_quiet(kind, cancel)
 
     def _readback(self, kind: int, cancel, errors: list[str]) -> tuple[TransferResult, int]:
         """Download `kind` for verification, retried when the vehicle ends the download or it
@@ -330,18 +373,9 @@ class MissionClient:
                         exc.args = (f"{exc.args[0]} (readback attempt {attempt} of {attempts})",)
                     raise
                 errors.append(f"{type(exc).__name__}: {exc}")
-                # Let the vehicle finish what made it end the download (an ArduPilot upload
-                # restarted by a late duplicate of our MISSION_COUNT denies downloads until it
-                # times out) before asking again.
-                wait_until_quiet(
-                    self.link,
-                    target=self.target,
-                    mission_type=kind,
-                    quiet_s=2 * self.config.timeout_s,
-                    limit_s=self.config.stall_s + 2 * self.config.timeout_s,
-                    clock=self.clock,
-                    cancel=cancel,
-                )
+                # An ArduPilot upload restarted by a late duplicate of our MISSION_COUNT
+                # denies downloads until it times out.
+                self._wait_quiet(kind, cancel)
                 continue
             return result, attempt
 

@@ -186,6 +186,16 @@ class TransferConfig:
         until the vehicle has been quiet for ``2 * timeout_s`` (at most ``stall_s`` more), so an
         ArduPilot upload restarted by a late duplicate of our MISSION_COUNT can time out first.
         A readback that completes but differs is never retried.
+    upload_attempts : int
+        `MissionClient.upload`: how many times one part's upload is started when the link
+        rather than the plan ended it - the vehicle's own give-up
+        (``MAV_MISSION_OPERATION_CANCELLED``: ArduPilot after 8 s without an item) or
+        ``MAV_MISSION_ERROR`` (PX4's "busy"; ArduPilot's answer to an item once it gave up,
+        when its CANCELLED was lost) - after waiting for the vehicle to go quiet as above
+        (default 2). Not retried: `TransferTimeout` (a silent vehicle; the ``stall_s`` bound
+        holds) and item rejections (UNSUPPORTED_FRAME, INVALID_PARAMx, NO_SPACE, DENIED, ...).
+        A genuine MAV_MISSION_ERROR rejection is simply met twice. The retried upload is the
+        same plan, and it is still proven only by the readback.
     """
 
     timeout_s: float = 1.5
@@ -197,6 +207,7 @@ class TransferConfig:
     confirm_timeout_s: float = 3.0
     item_retries: int = 20
     readback_attempts: int = 5
+    upload_attempts: int = 2
 
     def __post_init__(self) -> None:
         for name in (
@@ -212,7 +223,12 @@ class TransferConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise BridgeValueError(f"TransferConfig.{name} must be >= 0, got {value!r}")
-        for name, least in (("max_retries", 0), ("item_retries", 0), ("readback_attempts", 1)):
+        for name, least in (
+            ("max_retries", 0),
+            ("item_retries", 0),
+            ("readback_attempts", 1),
+            ("upload_attempts", 1),
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise BridgeValueError(f"TransferConfig.{name} must be an int, got {value!r}")

@@ -15,9 +15,11 @@ from mavlink_bridge.client import MissionClient
 from mavlink_bridge.errors import (
     BridgeValueError,
     FinalAckLost,
+    MissionCancelledByVehicle,
     MissionDenied,
     MissionResultError,
     TransferTimeout,
+    UnsupportedFrameError,
 )
 from mavlink_bridge.link import VehicleInfo
 from mavlink_bridge.transfer import TransferConfig, download_items, upload_items
@@ -146,7 +148,13 @@ def test_download_item_retries_are_bounded_by_item_retries():
 
 
 @pytest.mark.parametrize(
-    "field, value", [("item_retries", -1), ("readback_attempts", 0), ("readback_attempts", 1.5)]
+    "field, value",
+    [
+        ("item_retries", -1),
+        ("readback_attempts", 0),
+        ("readback_attempts", 1.5),
+        ("upload_attempts", 0),
+    ],
 )
 def test_transfer_config_checks_the_new_limits(field, value):
     with pytest.raises(BridgeValueError):
@@ -241,3 +249,51 @@ def test_readback_denied_on_every_attempt_is_typed():
     with pytest.raises(MissionDenied):
         MissionClient(link, clock=clock).upload(_plan())
     assert len(link.sent_of("MISSION_REQUEST_LIST")) == TransferConfig().readback_attempts
+
+
+def test_upload_is_started_again_after_the_vehicle_gives_up():
+    # ArduPilot cancels an upload after 8 s without an item; the same plan is sent again.
+    clock, link = _px4_link()
+    gave_up: list[bool] = []
+
+    def on_item(v, message):
+        if message.seq == 2 and not gave_up:
+            gave_up.append(True)
+            v.upload = None
+            v.ack(mavlink.MAV_MISSION_OPERATION_CANCELLED, message.mission_type, delay_s=0.0)
+            return
+        type(v).on_mission_item_int(v, message)
+
+    link.handlers["MISSION_ITEM_INT"] = on_item
+    result = MissionClient(link, clock=clock).upload(_plan())
+    assert result.verified and len(link.sent_of("MISSION_COUNT")) == 2
+    (reason,) = result.upload_errors
+    assert reason.startswith("MissionCancelledByVehicle")
+
+
+def test_upload_attempts_are_bounded_and_item_rejections_are_not_retried():
+    clock, link = _px4_link()
+
+    def on_item(v, message):
+        if message.seq == 1:
+            v.upload = None
+            v.ack(mavlink.MAV_MISSION_OPERATION_CANCELLED, message.mission_type, delay_s=0.0)
+            return
+        type(v).on_mission_item_int(v, message)
+
+    link.handlers["MISSION_ITEM_INT"] = on_item
+    with pytest.raises(MissionCancelledByVehicle) as info:
+        MissionClient(link, clock=clock, config=TransferConfig(upload_attempts=3)).upload(_plan())
+    assert "upload attempt 3 of 3" in str(info.value)
+    assert len(link.sent_of("MISSION_COUNT")) == 3
+
+    clock, link = _px4_link()
+
+    def reject(v, message):
+        v.upload = None
+        v.ack(mavlink.MAV_MISSION_UNSUPPORTED_FRAME, message.mission_type, delay_s=0.0)
+
+    link.handlers["MISSION_ITEM_INT"] = reject
+    with pytest.raises(UnsupportedFrameError):
+        MissionClient(link, clock=clock).upload(_plan())
+    assert len(link.sent_of("MISSION_COUNT")) == 1
