@@ -6,6 +6,13 @@ set current.
 numbering (`missions.Mission.for_firmware`): ArduPilot keeps its home at mission seq 0, so an
 upload gets a placeholder there and a readback ignores what the vehicle puts in it.
 
+On a lossy link a part whose upload the vehicle gave up (CANCELLED) or ended with
+MAV_MISSION_ERROR is sent again (``TransferConfig.upload_attempts``, default 2), and a
+verifying download the vehicle ended or that timed out is tried again
+(``readback_attempts``, default 5), each after the vehicle went quiet; the reasons are kept in
+`UploadResult.upload_errors` / `readback_errors`. A timeout of the upload itself (a silent
+vehicle) and a readback that differs are final.
+
     with connect("udpin:0.0.0.0:14540") as link:
         result = upload_mission(link, mission)            # verify=True: read back, compare
         print(result.verified, result.retries, result.seconds)
