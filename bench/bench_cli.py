@@ -6,10 +6,21 @@ figure), once to warm the numba cache and then ``--repeat`` times, and reports t
 the warm-up (and the median). With ``--importtime`` (or when the target is missed) it also
 records ``python -X importtime`` and lists the slowest imports.
 
+Two more measurements say where the time goes:
+
+- ``with_figure_bytecode``: the same command with Python allowed to cache bytecode (in a
+  temporary ``PYTHONPYCACHEPREFIX``, nothing written into the repo). A pip-installed user has
+  that; this sandbox sets ``PYTHONDONTWRITEBYTECODE=1``, so without it every module of ours
+  is compiled from source on every run.
+- ``warm_in_process_s``: the stage timings of a second plan in the same process. The first
+  plan's ``inflate`` and ``plan`` include numba's once-per-process start (loading its typing
+  registries on the first cached kernel), and ``figure`` includes importing matplotlib.
+
 Usage::
 
     python bench/bench_cli.py                # Berlin_0_512, figure on and off
     python bench/bench_cli.py --map tests/data/movingai/random512-10-0.map --repeat 5
+    git archive REV | tar -x -C /tmp/before && python bench/bench_cli.py --baseline /tmp/before
 
 Writes ``bench/results/bench_cli.md`` and ``bench/results/bench_cli.json``.
 """
@@ -55,18 +66,52 @@ def command(map_path: Path, out: Path, *, figure: bool) -> list[str]:
     return argv
 
 
-def timed_run(argv: list[str]) -> tuple[float, float, dict]:
+def timed_run(argv: list[str], env: dict | None = None, cwd: Path = REPO
+              ) -> tuple[float, float, dict]:
     """(wall s, CPU s of the child, its JSON). CPU time is reported too because on a shared
     machine the wall time mostly measures the other processes."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True, cwd=REPO, check=False)
+    done = subprocess.run(argv, capture_output=True, text=True, cwd=cwd, env=env, check=False)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if done.returncode != 0:
         raise SystemExit(f"missionctl failed ({done.returncode}): {done.stderr.strip()}")
     return wall, cpu, json.loads(done.stdout)
+
+
+_WARM = """
+import json, sys
+from mavlink_bridge import pipeline
+start, goal = (tuple(json.loads(a)) for a in sys.argv[2:4])
+scenario = pipeline.scenario_from_options(  # the options of command()
+    map_path=sys.argv[1], start=start, goals=[goal], radius_m=1.0, safety_margin_m=1.5,
+    mode="local")
+runs = [pipeline.plan_scenario(scenario, sys.argv[4], figure=True).timings_s for _ in range(2)]
+print(json.dumps(runs))
+"""
+
+
+def warm_in_process(map_path: Path, out: Path) -> dict:
+    """Stage timings of the first and of a second plan in one process (ms)."""
+    start, goal = longest_query(map_path)
+    done = subprocess.run(
+        [sys.executable, "-c", _WARM, str(map_path), json.dumps(start), json.dumps(goal),
+         str(out)],
+        capture_output=True, text=True, cwd=REPO, env={**os.environ, "MPLBACKEND": "Agg"},
+        check=True,
+    )
+    first, second = json.loads(done.stdout)
+    return {"first": {k: round(v, 4) for k, v in first.items()},
+            "second": {k: round(v, 4) for k, v in second.items()}}
+
+
+def bytecode_env(cache_dir: Path) -> dict:
+    """The environment of a normal install: bytecode cached (outside the repo)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(cache_dir)
+    return env
 
 
 def import_breakdown(argv: list[str], top: int = 12) -> list[tuple[str, float]]:
@@ -94,36 +139,64 @@ def main() -> int:
     parser.add_argument("--map", type=Path, default=DEFAULT_MAP)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--importtime", action="store_true")
+    parser.add_argument(
+        "--baseline", type=Path, metavar="DIR",
+        help="another checkout (e.g. `git archive REV | tar -x -C DIR`) run interleaved with "
+        "this one, so a before/after comparison sees the same machine load",
+    )
+    parser.add_argument("--baseline-label", metavar="TEXT",
+                        help="what the baseline is (a commit), for the report")
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results")
     args = parser.parse_args()
 
     results = {}
     breakdown = None
     with tempfile.TemporaryDirectory() as tmp:
-        for figure in (True, False):
-            argv = command(args.map, Path(tmp) / ("fig" if figure else "nofig"), figure=figure)
-            timed_run(argv)  # warm-up: fills the numba cache if it was cold
-            walls, cpus = [], []
-            inner = None
-            for _ in range(max(1, args.repeat)):
-                wall, cpu, data = timed_run(argv)
-                walls.append(wall)
-                cpus.append(cpu)
-                inner = data["timings_s"]
-            key = "with_figure" if figure else "no_figure"
+        configs = (
+            ("with_figure", True, None),
+            ("no_figure", False, None),
+            ("with_figure_bytecode", True, bytecode_env(Path(tmp) / "pycache")),
+        )
+        runs = {key: {"argv": command(args.map, Path(tmp) / key, figure=figure), "env": env,
+                      "cwd": REPO, "walls": [], "cpus": [], "data": None}
+                for key, figure, env in configs}
+        if args.baseline is not None:
+            # `python -m missionctl` imports the packages of its working directory first.
+            for figure in (True, False):
+                key = f"baseline_{'with' if figure else 'no'}_figure"
+                runs[key] = {"argv": command(args.map, Path(tmp) / key, figure=figure),
+                             "env": None, "cwd": args.baseline.resolve(), "walls": [],
+                             "cpus": [], "data": None}
+        for run in runs.values():
+            # Warm-up: fills the numba (and bytecode) cache.
+            timed_run(run["argv"], run["env"], run["cwd"])
+        # Interleaved (A B C A B C ...): on a shared machine the load drifts over a minute, and
+        # back-to-back blocks would charge that drift to whichever configuration ran then.
+        for _ in range(max(1, args.repeat)):
+            for run in runs.values():
+                wall, cpu, run["data"] = timed_run(run["argv"], run["env"], run["cwd"])
+                run["walls"].append(wall)
+                run["cpus"].append(cpu)
+        for key, run in runs.items():
+            walls, cpus, data = run["walls"], run["cpus"], run["data"]
             results[key] = {
                 "second_run_s": round(walls[0], 3),
+                "min_s": round(min(walls), 3),
                 "median_s": round(statistics.median(walls), 3),
                 "runs_s": [round(w, 3) for w in walls],
                 "second_run_cpu_s": round(cpus[0], 3),
                 "min_cpu_s": round(min(cpus), 3),
                 "load_average": [round(v, 2) for v in os.getloadavg()],
-                "in_process_timings_s": inner,
+                "in_process_timings_s": data["timings_s"],
                 "cells": data["cells"],
                 "waypoints": data["waypoint_count"],
             }
+        warm = warm_in_process(args.map, Path(tmp) / "warm")
         if args.importtime or results["with_figure"]["second_run_s"] > TARGET_S:
-            breakdown = import_breakdown(command(args.map, Path(tmp) / "imp", figure=True))
+            breakdown = {
+                "with_figure": import_breakdown(command(args.map, Path(tmp) / "imp", figure=True)),
+                "no_figure": import_breakdown(command(args.map, Path(tmp) / "imp", figure=False)),
+            }
 
     meta = {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -131,8 +204,12 @@ def main() -> int:
         "python": platform.python_version(),
         "map": str(args.map.relative_to(REPO)) if args.map.is_relative_to(REPO) else str(args.map),
         "target_s": TARGET_S,
+        "baseline": (args.baseline_label or str(args.baseline)) if args.baseline else None,
+        "environment": {k: os.environ.get(k) for k in
+                        ("PYTHONDONTWRITEBYTECODE", "OPENBLAS_NUM_THREADS", "NUMBA_CACHE_DIR")},
     }
-    report = {"meta": meta, "results": results, "slowest_imports_s": breakdown}
+    report = {"meta": meta, "results": results, "warm_in_process_s": warm,
+              "slowest_imports_s": breakdown}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_cli.json").write_text(json.dumps(report, indent=2) + "\n")
     lines = [
@@ -141,22 +218,40 @@ def main() -> int:
         f"{meta['date']}, {meta['machine']}, Python {meta['python']}, map `{meta['map']}` "
         f"(longest .scen query, r = 1 m, margin 1.5 m, mode local). Target < {TARGET_S} s.",
         "",
-        "| run | 2nd run (warm cache) wall s | median wall s | 2nd run CPU s | load avg | "
-        "in-process load / inflate / plan / build / write / figure ms |",
-        "|---|---|---|---|---|---|",
+        "| run | 2nd run (warm cache) wall s | min wall s | median wall s | min CPU s | "
+        "load avg | in-process load / inflate / plan / build / write / figure ms |",
+        "|---|---|---|---|---|---|---|",
     ]
+    if meta["baseline"]:
+        lines[3:3] = [f"`baseline_*` rows: {meta['baseline']}, run interleaved with this "
+                      "checkout's rows (same load).", ""]
     for key, r in results.items():
         t = r["in_process_timings_s"]
         stages = " / ".join(f"{t.get(s, 0) * 1000:.0f}" for s in
                             ("load", "inflate", "plan", "build", "write", "figure"))
         lines.append(
-            f"| {key} | {r['second_run_s']} | {r['median_s']} | {r['second_run_cpu_s']} | "
-            f"{r['load_average'][0]} | {stages} |"
+            f"| {key} | {r['second_run_s']} | {r['min_s']} | {r['median_s']} | "
+            f"{r['min_cpu_s']} | {r['load_average'][0]} | {stages} |"
         )
+    stages = ("load", "inflate", "plan", "build", "write", "figure")
+    lines += [
+        "",
+        "In one process, first plan vs a second one (ms): the difference is once-per-process "
+        "start-up (numba's registries on the first cached kernel; matplotlib's import in "
+        "`figure`).",
+        "",
+        "| plan | " + " | ".join(stages) + " |",
+        "|---|" + "---|" * len(stages),
+    ]
+    for which in ("first", "second"):
+        t = warm[which]
+        lines.append(f"| {which} | " + " | ".join(f"{t.get(s, 0) * 1000:.0f}" for s in stages)
+                     + " |")
     if breakdown:
-        lines += ["", "Import self time per package (`python -X importtime`, one run with figure):",
-                  ""]
-        lines += [f"- `{name}`: {seconds:.3f} s" for name, seconds in breakdown]
+        for key, rows in breakdown.items():
+            lines += ["", f"Import self time per package (`python -X importtime`, one run "
+                      f"{key.replace('_', ' ')}; inflated by the tracing):", ""]
+            lines += [f"- `{name}`: {seconds:.3f} s" for name, seconds in rows]
     (args.out / "bench_cli.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
