@@ -223,8 +223,8 @@ def main() -> int:
         "|---|---|---|---|---|---|---|",
     ]
     if meta["baseline"]:
-        lines[3:3] = [f"`baseline_*` rows: {meta['baseline']}, run interleaved with this "
-                      "checkout's rows (same load).", ""]
+        lines[3:3] = ["", f"`baseline_*` rows: {meta['baseline']}, run interleaved with "
+                      "this checkout's rows (same load)."]
     for key, r in results.items():
         t = r["in_process_timings_s"]
         stages = " / ".join(f"{t.get(s, 0) * 1000:.0f}" for s in
@@ -233,6 +233,12 @@ def main() -> int:
             f"| {key} | {r['second_run_s']} | {r['min_s']} | {r['median_s']} | "
             f"{r['min_cpu_s']} | {r['load_average'][0]} | {stages} |"
         )
+    fig = results["with_figure"]
+    verdict = "met" if fig["median_s"] < TARGET_S else (
+        "met by the fastest run only" if fig["min_s"] < TARGET_S else "missed")
+    lines += ["", f"Target {TARGET_S} s with the figure: {verdict} (min {fig['min_s']} s, median "
+              f"{fig['median_s']} s, load average {fig['load_average'][0]}; wall times on this "
+              "shared 2-core VM vary by 30 % from minute to minute, compare rows of one run)."]
     stages = ("load", "inflate", "plan", "build", "write", "figure")
     lines += [
         "",
