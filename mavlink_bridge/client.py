@@ -9,7 +9,7 @@ upload gets a placeholder there and a readback ignores what the vehicle puts in 
 On a lossy link a part whose upload the vehicle gave up (CANCELLED) or ended with
 MAV_MISSION_ERROR is sent again (``TransferConfig.upload_attempts``, default 2), and a
 verifying download the vehicle ended or that timed out is tried again
-(``readback_attempts``, default 5), each after the vehicle went quiet; the reasons are kept in
+(``readback_attempts``, default 8), each after the vehicle went quiet; the reasons are kept in
 `UploadResult.upload_errors` / `readback_errors`. A timeout of the upload itself (a silent
 vehicle) and a readback that differs are final.
 

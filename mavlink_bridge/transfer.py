@@ -182,7 +182,9 @@ class TransferConfig:
     readback_attempts : int
         `MissionClient.upload` with verify: how many times the verifying download is tried when
         the vehicle ends it (error ACK, e.g. PX4's "Req. WP was unexpected" after a stale
-        duplicate request) or it times out (default 5). Between attempts the client waits
+        duplicate request) or it times out (default 8: at the target link - 20 % loss, 5 %
+        duplication and reordering - about one PX4 readback in four is ended that way, so 5
+        attempts would still fail 1 upload in ~600). Between attempts the client waits
         until the vehicle has been quiet for ``2 * timeout_s`` (at most ``stall_s`` more), so an
         ArduPilot upload restarted by a late duplicate of our MISSION_COUNT can time out first.
         A readback that completes but differs is never retried.
@@ -206,7 +208,7 @@ class TransferConfig:
     statustext_grace_s: float = 0.25
     confirm_timeout_s: float = 3.0
     item_retries: int = 20
-    readback_attempts: int = 5
+    readback_attempts: int = 8
     upload_attempts: int = 2
 
     def __post_init__(self) -> None:
