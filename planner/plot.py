@@ -278,8 +278,10 @@ def plot_plan(
 
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)  # row 0 (north) at the top, as the map file is written
-    ax.set_xlabel("x (cells)")
-    ax.set_ylabel("y (cells, row 0 = north)")
+    # Explicit sizes: `_Layout` sized the margins for them, whatever a matplotlibrc says.
+    ax.tick_params(labelsize=_FONT_PT)
+    ax.set_xlabel("x (cells)", fontsize=_FONT_PT)
+    ax.set_ylabel("y (cells, row 0 = north)", fontsize=_FONT_PT)
     ax.set_aspect("equal")
     if title is None:
         title = (
@@ -306,7 +308,8 @@ def plot_plan(
 
         sm = ScalarMappable(norm=norm, cmap=cmap)
         cbar = fig.colorbar(sm, cax=fig.add_axes(layout.colorbar_rect()))
-        cbar.set_label("k (inflation coefficient)")
+        cbar.ax.tick_params(labelsize=_FONT_PT)
+        cbar.set_label("k (inflation coefficient)", fontsize=_FONT_PT)
 
     directory = out.parent if str(out.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=directory)
