@@ -141,6 +141,11 @@ def _param_difference(
     rule = _rules.param_rule(firmware, mission_type, command, positional)
     who = _rules.firmware_label(firmware or "")
     name = _rules.command_name(command)
+    if firmware == "ardupilot" and math.isnan(sent) and read == 0.0:
+        # Seen on a real ArduCopter SITL (V4.7.0-dev) for every NaN param, whatever the
+        # per-command rule derived from the source says (e.g. LAND p4 -> +1): a NaN means
+        # "unset", so reading 0 cannot hide a changed value.
+        return True, "ArduPilot returns NaN params as 0.0"
     if rule is not None:
         how = rule.get(index)
         if how is None:
@@ -157,8 +162,6 @@ def _param_difference(
         if how != "f" and _same_f32(expected, read):
             return True, f"{who} stores {name} param{index} {_rules.describe(how)}"
         return False, ""
-    if firmware == "ardupilot" and math.isnan(sent) and read == 0.0:
-        return True, "ArduPilot returns NaN params as 0.0"
     return False, ""
 
 

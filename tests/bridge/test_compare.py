@@ -240,7 +240,10 @@ def test_ardupilot_land_param4_is_a_direction_flag():
     assert result.ok and "direction" in result.tolerated[0].reason
     assert ardupilot([replace(LAND, param4=-30.0)], [replace(LAND, param4=-1.0)]).ok
     assert not ardupilot([LAND], [replace(LAND, param4=-1.0)]).ok
-    assert not ardupilot([LAND], [replace(LAND, param4=0.0)]).ok
+    # The reference's real ArduCopter SITL read NaN params back as 0.0: allowed as well.
+    zero = ardupilot([LAND], [replace(LAND, param4=0.0)])
+    assert zero.ok and "NaN params as 0.0" in zero.tolerated[0].reason
+    assert not ardupilot([replace(LAND, param4=-30.0)], [replace(LAND, param4=0.0)]).ok
 
 
 def test_ardupilot_takeoff_keeps_pitch_as_an_integer_and_no_yaw():
