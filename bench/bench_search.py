@@ -371,6 +371,13 @@ def run_map(name: str, args, progress) -> dict:
     slowset = np.concatenate([subset[:: max(1, math.ceil(len(subset) / 10))], more[::step]])
     slowset = np.unique(slowset)[: max(1, args.slow_queries)]
     for solver in args.solvers:
+        if solver == "networkx" and traversable.size > args.networkx_max_cells:
+            # A networkx graph costs ~1 kB per edge: a 1024^2 map would need ~4 GB.
+            out["solvers"][solver] = {
+                "error": f"skipped: {traversable.size} cells > --networkx-max-cells"
+            }
+            progress.update(1)
+            continue
         try:
             query, extra = SOLVERS[solver](traversable)
         except ImportError as exc:
@@ -614,6 +621,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3, help="runs per query (best kept)")
     parser.add_argument("--slow-queries", type=int, default=10, help="cap for pure-Python peers")
     parser.add_argument("--maps", nargs="*", help="map names (default: all in tests/data)")
+    parser.add_argument(
+        "--networkx-max-cells", type=int, default=300_000, help="skip networkx on larger maps"
+    )
     parser.add_argument("--solvers", nargs="*", default=list(SOLVERS), choices=list(SOLVERS))
     parser.add_argument("--quick", action="store_true", help="1 map, 3 queries: a smoke test")
     parser.add_argument("--out", type=Path, default=RESULTS, help="output directory")
