@@ -49,23 +49,38 @@ def item_to_message(
     )
 
 
-def item_from_message(message) -> MissionItem:
+# Frames whose x / y are latitude / longitude: MISSION_ITEM carries them in float degrees.
+GLOBAL_FRAMES = (0, 3, 5, 6, 10, 11)
+
+
+def item_from_message(message, *, strict: bool = False) -> MissionItem:
     """A `MissionItem` from a received ``MISSION_ITEM_INT`` or deprecated ``MISSION_ITEM``.
 
-    ``MISSION_ITEM`` carries float degrees; they become degE7 with ``round()`` (frame
-    MISSION items keep their plain x / y).
+    ``MISSION_ITEM`` x / y are float degrees only in global frames (they become degE7 with
+    ``round()``); in other frames they are plain numbers (params 5 / 6), sent unscaled.
+
+    Parameters
+    ----------
+    strict : bool
+        The vehicle side: a non-finite ``MISSION_ITEM`` x / y or altitude raises ValueError
+        (the item is refused). The GCS side (default) reads them as 0, so the readback
+        comparison reports the difference instead of the decoder failing.
     """
     name = message.get_type()
     if name == "MISSION_ITEM_INT":
         x, y = int(message.x), int(message.y)
     elif name == "MISSION_ITEM":
-        # Only global frames carry degrees (-> degE7); MAV_FRAME_MISSION items carry plain
-        # numbers in x / y, which MISSION_ITEM_INT sends unscaled.
-        scale = 1.0 if int(message.frame) == 2 else 1e7
+        scale = 1e7 if int(message.frame) in GLOBAL_FRAMES else 1.0
+        finite = math.isfinite(message.x) and math.isfinite(message.y)
+        if strict and not finite:
+            raise ValueError("MISSION_ITEM x / y must be finite")
         x = round(message.x * scale) if math.isfinite(message.x) else 0
         y = round(message.y * scale) if math.isfinite(message.y) else 0
     else:
         raise ValueError(f"not a mission item message: {name}")
+    z = float(message.z)
+    if not strict and not math.isfinite(z):
+        z = 0.0
     return MissionItem(
         seq=int(message.seq),
         frame=int(message.frame),
@@ -78,6 +93,6 @@ def item_from_message(message) -> MissionItem:
         param4=float(message.param4),
         x=x,
         y=y,
-        z=float(message.z) if math.isfinite(message.z) else 0.0,
+        z=z,
         mission_type=int(getattr(message, "mission_type", 0)),
     )

@@ -25,7 +25,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
-from mavlink_bridge._mavlink import mavlink
+from mavlink_bridge._mavlink import GLOBAL_FRAMES, item_from_message, mavlink
 from mavlink_bridge.vehicle import MissionStore
 from missions.items import MissionItem
 
@@ -56,7 +56,7 @@ SEVERITY_CRITICAL = mavlink.MAV_SEVERITY_CRITICAL
 SEVERITY_WARNING = mavlink.MAV_SEVERITY_WARNING
 SEVERITY_INFO = mavlink.MAV_SEVERITY_INFO
 
-_GLOBAL_FRAMES = (0, 3, 5, 6, 10, 11)
+_GLOBAL_FRAMES = GLOBAL_FRAMES
 _FENCE_POLYGON = (5001, 5002)
 
 
@@ -144,33 +144,12 @@ def _src(message) -> tuple[int, int]:
 
 
 def item_from_wire(message) -> MissionItem:
-    """A `MissionItem` from ``MISSION_ITEM_INT`` or ``MISSION_ITEM``.
+    """A `MissionItem` from ``MISSION_ITEM_INT`` or ``MISSION_ITEM``, as a vehicle reads it.
 
-    Raises ValueError for values a `MissionItem` cannot hold (infinite params, NaN altitude).
-    ``MISSION_ITEM`` x / y are degrees only in global frames; otherwise they are params 5 / 6.
+    Raises ValueError for values a `MissionItem` cannot hold (infinite params, NaN altitude,
+    non-finite ``MISSION_ITEM`` coordinates).
     """
-    if message.get_type() == "MISSION_ITEM_INT":
-        x, y = int(message.x), int(message.y)
-    else:
-        scale = 1e7 if message.frame in _GLOBAL_FRAMES else 1.0
-        if not (math.isfinite(message.x) and math.isfinite(message.y)):
-            raise ValueError("MISSION_ITEM x / y must be finite")
-        x, y = round(message.x * scale), round(message.y * scale)
-    return MissionItem(
-        seq=int(message.seq),
-        frame=int(message.frame),
-        command=int(message.command),
-        current=int(message.current),
-        autocontinue=int(message.autocontinue),
-        param1=float(message.param1),
-        param2=float(message.param2),
-        param3=float(message.param3),
-        param4=float(message.param4),
-        x=x,
-        y=y,
-        z=float(message.z),
-        mission_type=int(getattr(message, "mission_type", 0)),
-    )
+    return item_from_message(message, strict=True)
 
 
 def item_to_wire(item: MissionItem, *, as_int: bool, target: tuple[int, int]):
