@@ -28,7 +28,9 @@ loss per direction plus 5 % duplication and 5 % reordering):
   (``mavlink_mission.cpp``, ``handle_mission_count``) answers a MISSION_COUNT that arrives once
   it is past item 0 with "WPM: REJ. CMD: Busy" + ``MAV_MISSION_ERROR`` *and keeps receiving our
   transfer* - a duplicated or reordered copy of our own MISSION_COUNT does exactly that. So a
-  ``MAV_MISSION_ERROR`` that arrives while items remain is held for up to ``timeout_s``: if the
+  ``MAV_MISSION_ERROR`` (or ``MAV_MISSION_DENIED``, ArduPilot's answer to a late duplicate of a
+  request from an earlier download) that arrives while items remain is held for up to
+  ``timeout_s``: if the
   vehicle then requests an item beyond the highest it had requested (which it can only do while
   still in our transfer: a vehicle that really aborted is idle and requests nothing), the ACK
   was not the end of our upload and is logged in `TransferResult.ignored_acks`; otherwise the
@@ -102,6 +104,11 @@ _ACCEPTED = mavlink.MAV_MISSION_ACCEPTED
 _INVALID_SEQUENCE = mavlink.MAV_MISSION_INVALID_SEQUENCE
 _NO_SPACE = mavlink.MAV_MISSION_NO_SPACE
 _ERROR = mavlink.MAV_MISSION_ERROR
+_DENIED = mavlink.MAV_MISSION_DENIED
+# Error ACKs that may answer someone else's message rather than end our upload (no opaque_id):
+# PX4's "busy" ERROR to a duplicate of our MISSION_COUNT, ArduPilot's DENIED to a late
+# duplicate of a request from an earlier download. Held until the vehicle shows which.
+_MAYBE_NOT_OURS = (_ERROR, _DENIED)
 _CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
 _CMD_SET_MISSION_CURRENT = mavlink.MAV_CMD_DO_SET_MISSION_CURRENT
 # ArduPilot's MissionItemProtocol: GCS_SEND_TEXT(..., "Only %u items are supported", max_items())
@@ -585,7 +592,7 @@ def upload_items(
         now = clock()
         if held_error is not None and now >= held_error[2]:
             # No request beyond it followed: the vehicle really ended the transfer there.
-            raise s.rejected(held_error[0], held_error[1])
+            raise s.rejected(held_error[0], held_error[1] if held_error[1] >= 0 else None)
         if message is None:
             stalled = now >= progress_deadline and in_items
             if stalled or retries >= config.max_retries:
@@ -723,9 +730,10 @@ def upload_items(
             step_deadline = clock() + config.timeout_s
             progress_deadline = clock() + config.stall_s
             continue
-        if result == _ERROR and in_items and highest < count - 1:
+        if result in _MAYBE_NOT_OURS and highest < count - 1:
             # Maybe PX4's "busy" answer to a duplicate of our MISSION_COUNT while it goes on
-            # with our transfer (see module doc): decided by what the vehicle does next.
+            # with our transfer, or ArduPilot's DENIED to a late duplicate of an earlier
+            # download's request (see module doc): decided by what the vehicle does next.
             if held_error is None:
                 held_error = (result, highest, now + config.timeout_s, s.recent_text())
             continue

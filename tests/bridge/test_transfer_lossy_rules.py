@@ -29,7 +29,9 @@ ERROR = mavlink.MAV_MISSION_ERROR
 HOME = HomePosition(lat_deg=47.3977, lon_deg=8.5456, alt_amsl_m=488.0)
 
 
-def _busy_once_at(seq: int, *, then_continue: bool):
+def _busy_once_at(
+    seq: int, *, then_continue: bool, result: int = ERROR, text: str | None = "WPM: REJ. CMD: Busy"
+):
     """MISSION_ITEM_INT handler: PX4's answer to a duplicated MISSION_COUNT arriving while item
     `seq` is outstanding ("WPM: REJ. CMD: Busy" + ERROR), then either carry on with the
     transfer (what PX4 does) or go idle (a vehicle that really ended it)."""
@@ -38,8 +40,9 @@ def _busy_once_at(seq: int, *, then_continue: bool):
     def on_item(v, message):
         if message.seq == seq and not fired:
             fired.append(True)
-            v.text("WPM: REJ. CMD: Busy", delay_s=0.0)
-            v.ack(ERROR, message.mission_type, delay_s=0.0)
+            if text:
+                v.text(text, delay_s=0.0)
+            v.ack(result, message.mission_type, delay_s=0.0)
             if not then_continue:
                 v.upload = None
                 return
@@ -57,6 +60,30 @@ def test_error_ack_followed_by_next_request_is_not_the_end_of_upload():
     (note,) = result.ignored_acks
     assert "MAV_MISSION_ERROR" in note and "item 2" in note and "item 3" in note
     assert "Busy" in note
+
+
+def test_denied_ack_followed_by_next_request_is_not_the_end_of_upload():
+    # ArduPilot answers a late duplicate of a request from an earlier download with DENIED
+    # while it receives our upload, and goes on requesting our items.
+    clock, vehicle, target = rig()
+    vehicle.handlers["MISSION_ITEM_INT"] = _busy_once_at(
+        1, then_continue=True, result=mavlink.MAV_MISSION_DENIED, text=None
+    )
+    items = make_items(5)
+    result = upload_items(vehicle, items, target=target, clock=clock, firmware="ardupilot")
+    assert tuple(vehicle.stored[0]) == items
+    (note,) = result.ignored_acks
+    assert "MAV_MISSION_DENIED" in note and "item 2" in note
+
+
+def test_denied_ack_without_a_later_request_is_the_typed_rejection():
+    clock, vehicle, target = rig()
+    vehicle.handlers["MISSION_ITEM_INT"] = _busy_once_at(
+        1, then_continue=False, result=mavlink.MAV_MISSION_DENIED, text=None
+    )
+    with pytest.raises(MissionDenied) as info:
+        upload_items(vehicle, make_items(5), target=target, clock=clock)
+    assert info.value.seq == 1
 
 
 def test_error_ack_without_a_later_request_is_the_typed_rejection():
