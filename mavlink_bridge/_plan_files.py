@@ -321,11 +321,10 @@ def finite_or_none(value: float | None) -> float | None:
 
 def georef_for(scenario: Scenario, grid: planner.OccupancyGrid) -> GeoReference:
     g: GeoSettings = scenario.georef
-    return GeoReference(
+    return GeoReference.for_grid(
+        grid,
         origin_lat_deg=g.origin_lat_deg,
         origin_lon_deg=g.origin_lon_deg,
-        resolution_m=grid.resolution_m,
-        map_height_cells=grid.height,
         rotation_deg=g.rotation_deg,
         home_alt_amsl_m=g.home_alt_amsl_m,
     )
