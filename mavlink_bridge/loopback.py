@@ -23,14 +23,13 @@ from __future__ import annotations
 import argparse
 import math
 import select
-import signal
 import socket
-import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
 
 from mavlink_bridge._mavlink import mavlink
+from mavlink_bridge._process import run_until_signalled
 from mavlink_bridge._vehicle_link import LinkCounters, PacketGate, signing_timestamp_now
 from mavlink_bridge._vehicle_storage import (
     ardupilot_firmware_readback,
@@ -582,16 +581,7 @@ def main(argv: list[str] | None = None) -> int:
         signing_key=key,
         not_ready_s=args.not_ready_s,
     )
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    with autopilot:
-        sys.stdout.write(f"listening {args.profile} {autopilot.address}\n")
-        sys.stdout.flush()
-        while not stop.wait(0.5):
-            if autopilot.error is not None:
-                return 1
-    return 0
+    return run_until_signalled(autopilot, f"listening {args.profile} " + "{service.address}")
 
 
 if __name__ == "__main__":

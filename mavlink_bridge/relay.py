@@ -25,13 +25,13 @@ import heapq
 import math
 import random
 import select
-import signal
 import socket
-import sys
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
+
+from mavlink_bridge._process import run_until_signalled
 
 __all__ = ["FaultSpec", "FaultyRelay", "RelayCounters", "main"]
 
@@ -349,16 +349,7 @@ def main(argv: list[str] | None = None) -> int:
         )  # fmt: skip
     except ValueError as exc:
         parser.error(str(exc))
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    with relay:
-        sys.stdout.write(f"relaying {relay.port} -> {args.forward}\n")
-        sys.stdout.flush()
-        while not stop.wait(0.5):
-            if relay.error is not None:
-                return 1
-    return 0
+    return run_until_signalled(relay, "relaying {service.port} -> " + f"{args.forward}")
 
 
 if __name__ == "__main__":
