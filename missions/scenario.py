@@ -461,8 +461,9 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
 def bundled_scenarios_dir() -> Path | None:
     """The ``sim_configs`` directory holding the bundled scenarios, or None if not found.
 
-    Looked up, in order: ``$MISSIONCTL_SIM_CONFIGS``; the repository checkout this package
-    lives in (editable install, the documented path); ``./sim_configs``.
+    Looked up, in order: ``$MISSIONCTL_SIM_CONFIGS``; ``sim_configs`` next to this package (the
+    repository checkout of an editable install, or site-packages: the wheel ships the
+    scenarios as package data); ``./sim_configs``.
     """
     candidates = []
     env = os.environ.get("MISSIONCTL_SIM_CONFIGS")

@@ -12,6 +12,7 @@ import os
 import re
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -43,3 +44,44 @@ def test_missionctl_demo_runs_in_a_fresh_venv(tmp_path):
     assert match, demo.stdout
     assert float(match.group(1)) >= float(match.group(2))
     assert (work / "missionctl-demo" / "warehouse" / "warehouse_flight.png").is_file()
+
+
+@pytest.mark.slow
+def test_a_built_wheel_carries_the_bundled_scenarios(tmp_path):
+    # A plain (non-editable) install has no checkout to find sim_configs/ in: the wheel itself
+    # must carry the scenarios and their maps, and `missionctl plan` must find them by name.
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "PYTHONHOME", "MISSIONCTL_SIM_CONFIGS")}
+    wheel_dir, target = tmp_path / "wheel", tmp_path / "site"
+    build = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheel_dir), str(REPO)],
+        capture_output=True, text=True, timeout=240, env=env,
+    )
+    assert build.returncode == 0, build.stderr[-3000:]
+    (wheel,) = wheel_dir.glob("*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for scenario in ("warehouse", "city_block", "narrow_passage", "paper_figure5"):
+        assert f"sim_configs/{scenario}.yaml" in names
+        assert f"sim_configs/maps/{scenario}.map" in names
+    install = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target),
+         str(wheel)],
+        capture_output=True, text=True, timeout=240, env=env,
+    )
+    assert install.returncode == 0, install.stderr[-3000:]
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    site_env = {**env, "PYTHONPATH": str(target)}
+    where = subprocess.run(
+        [sys.executable, "-c", "from missions.scenario import resolve_scenario as r; "
+         "print(r('city_block').resolve())"],
+        capture_output=True, text=True, timeout=60, env=site_env, cwd=work,
+    )
+    assert Path(where.stdout.strip()) == (target / "sim_configs" / "city_block.yaml").resolve()
+    plan = subprocess.run(
+        [sys.executable, "-m", "missionctl", "plan", "city_block", "--no-figure",
+         "--out", str(work / "out")],
+        capture_output=True, text=True, timeout=240, env=site_env, cwd=work,
+    )
+    assert plan.returncode == 0, plan.stdout[-2000:] + plan.stderr[-2000:]
+    assert (work / "out" / "city_block.plan").is_file()
