@@ -11,7 +11,7 @@ Timing: ``--timing fast`` (default) scales every timeout of client and vehicle b
 finishes in minutes; ``--timing spec`` uses the spec / firmware values (1.5 s, 250 ms, PX4 250 ms
 and 5 s, ArduPilot 1 s and 8 s).
 
-    python bench/loss_sweep.py                    # 10/100/500 items x 0..40 % loss, 50 trials
+    python bench/loss_sweep.py --jobs 12          # 10/100/500 items x 0..40 % loss, 50 trials
     python bench/loss_sweep.py --target           # 100 x 100 items at 20 % loss, both profiles
     python bench/loss_sweep.py --quick            # CI smoke run
 
@@ -26,6 +26,7 @@ import platform
 import statistics
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from _bridge_bench import RESULTS, make_mission, percentile, stored_matches, write_results
@@ -124,6 +125,33 @@ def run_cell(profile, n_items, loss, trials, seed, scale) -> dict:
     }  # fmt: skip
 
 
+def _cell_seed(base: int, profile: str, n_items: int, loss: float) -> int:
+    # A cell's seed depends only on the cell, so a sweep split across processes (one per
+    # profile, say) reproduces the cells of a single run exactly.
+    return base + 100_000 * PROFILES.index(profile) + 100 * n_items + round(loss * 100)
+
+
+def _note(trials: int, timing: str, scale: float) -> str:
+    return (
+        f"{trials} seeded trials per row; loss per direction plus 5 % duplication and 5 % "
+        f"reordering both ways; timing '{timing}' (all timeouts x{scale:g}); success = "
+        "client verified AND vehicle's stored plan independently equal to the sent one."
+    )
+
+
+def _write(args, name: str, scale: float, rows: list[dict], note: str) -> tuple[Path, Path]:
+    data = {
+        "benchmark": name,
+        "quick": args.quick,
+        "timing": args.timing,
+        "timeout_scale": scale,
+        "python": platform.python_version(),
+        "rows": rows,
+    }
+    md = _markdown("Upload + verify through a lossy link", rows, note)
+    return write_results(args.out, name, data, md)
+
+
 def _markdown(title: str, rows: list[dict], note: str) -> str:
     lines = [
         f"# {title}",
@@ -162,6 +190,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--target", action="store_true", help="100 x 100 items at 20 %% loss")
     parser.add_argument("--target-trials", type=int, default=100)
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument(
+        "--jobs", type=int, default=1,
+        help="cells run in parallel processes; a lossy upload mostly waits on timeouts "
+             "(~7 %% of a core), so more jobs than cores is fine",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.quick:
         sizes, losses, trials = [10], [0.0, 0.2], 2
@@ -170,36 +203,35 @@ def main(argv: list[str] | None = None) -> int:
     else:
         sizes, losses, trials = args.sizes, args.losses, args.trials
     scale = 0.1 if args.timing == "fast" else 1.0
-    rows = []
-    cell = 0
-    for profile in args.profiles:
-        for n_items in sizes:
-            for loss in losses:
-                cell += 1
-                rows.append(run_cell(profile, n_items, loss, trials, args.seed + cell, scale))
-                r = rows[-1]
-                sys.stderr.write(
-                    f"{profile} {n_items} items {loss:.0%}: {r['successes']}/{trials} ok, "
-                    f"{r['false_successes']} false, {r['failures']}\n"
-                )
     name = ("loss_target" if args.target else "loss_sweep") + (
         "_spec" if args.timing == "spec" else ""
     )
-    note = (
-        f"{trials} seeded trials per row; loss per direction plus 5 % duplication and 5 % "
-        f"reordering both ways; timing '{args.timing}' (all timeouts x{scale:g}); success = "
-        "client verified AND vehicle's stored plan independently equal to the sent one."
-    )
-    data = {
-        "benchmark": name,
-        "quick": args.quick,
-        "timing": args.timing,
-        "timeout_scale": scale,
-        "python": platform.python_version(),
-        "rows": rows,
-    }
-    md = _markdown("Upload + verify through a lossy link", rows, note)
-    json_path, md_path = write_results(args.out, name, data, md)
+    note = _note(trials, args.timing, scale)
+    cells = [
+        (profile, n_items, loss, trials, _cell_seed(args.seed, profile, n_items, loss), scale)
+        for profile in args.profiles
+        for n_items in sizes
+        for loss in losses
+    ]
+    # Largest, lossiest cells first so that parallel workers finish together.
+    cells.sort(key=lambda c: (c[1], c[2]), reverse=args.jobs > 1)
+    order = {p: i for i, p in enumerate(PROFILES)}
+    rows: list[dict] = []
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        futures = [pool.submit(run_cell, *cell) for cell in cells]
+        for future in as_completed(futures):
+            r = future.result()
+            rows.append(r)
+            rows.sort(key=lambda r: (order[r["profile"]], r["items"], r["loss"]))
+            sys.stderr.write(
+                f"{r['profile']} {r['items']} items {r['loss']:.0%}: {r['successes']}/{trials} "
+                f"ok, {r['false_successes']} false, {r['failures']}\n"
+            )
+            # Written after every cell: an hour-long sweep interrupted late keeps the cells it
+            # finished.
+            _write(args, name, scale, rows, note)
+    json_path, md_path = _write(args, name, scale, rows, note)
+    md = md_path.read_text(encoding="utf-8")
     sys.stdout.write(md + f"\nwrote {json_path} and {md_path}\n")
     return 1 if any(r["false_successes"] for r in rows) else 0
 
