@@ -240,7 +240,7 @@ class MissionClient:
         if not isinstance(mission, Mission):
             raise BridgeValueError(f"upload needs a Mission, got {type(mission).__name__}")
         start = self.clock()
-        plan = mission.for_firmware(self.firmware)
+        plan = mission.for_upload(self.firmware)
         # Only the parts the plan has: a fence-only plan must not wipe the vehicle's mission
         # (an ArduPilot mission with nothing but the home placeholder counts as absent).
         parts = [

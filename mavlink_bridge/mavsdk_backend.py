@@ -194,7 +194,7 @@ class MavsdkMissionClient:
         if firmware not in FIRMWARES:
             raise BridgeValueError(f"firmware must be one of {FIRMWARES}, got {firmware!r}")
         start = time.monotonic()
-        plan = mission.for_firmware(firmware)
+        plan = mission.for_upload(firmware)
         items = tuple(replace(i, current=int(i.seq == 0)) for i in plan.items)
         plan = replace(plan, items=items)
         parts = (

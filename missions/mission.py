@@ -40,6 +40,22 @@ class HomePosition:
             raise MissionValueError(f"home altitude {self.alt_amsl_m!r} is not finite")
 
 
+# The (command, param index) pairs where ArduPilot accepts NaN (AP_Mission.cpp,
+# sanity_check_params); index 3 = param4.
+_ARDUPILOT_NAN_OK = frozenset({(16, 3), (21, 3), (22, 3), (84, 3), (85, 2), (85, 3)})
+
+
+def _ardupilot_params(item: MissionItem) -> MissionItem:
+    params = item.params
+    if not any(math.isnan(p) for p in params):
+        return item
+    fixed = [
+        0.0 if math.isnan(p) and (item.command, i) not in _ARDUPILOT_NAN_OK else p
+        for i, p in enumerate(params)
+    ]
+    return replace(item, param1=fixed[0], param2=fixed[1], param3=fixed[2], param4=fixed[3])
+
+
 def _renumber(items: tuple[MissionItem, ...] | list[MissionItem]) -> tuple[MissionItem, ...]:
     return tuple(replace(item, seq=seq) for seq, item in enumerate(items))
 
@@ -126,7 +142,11 @@ class Mission:
         )
 
     def for_firmware(self, firmware: str) -> Mission:
-        """The same plan numbered for `firmware` (adds or drops the home placeholder)."""
+        """The same plan numbered for `firmware` (adds or drops the home placeholder).
+
+        Lossless: every param is kept (files written from it hold exactly what was planned).
+        `for_upload` is what a vehicle of that firmware accepts.
+        """
         if firmware not in FIRMWARES:
             raise MissionValueError(f"firmware must be one of {FIRMWARES}, got {firmware!r}")
         if firmware == self.firmware:
@@ -137,3 +157,20 @@ class Mission:
         else:
             items = _renumber(real)
         return replace(self, items=items, firmware=firmware)
+
+    def for_upload(self, firmware: str) -> Mission:
+        """The plan as a `firmware` vehicle accepts it over MAVLink: `for_firmware`, and for
+        ArduPilot the NaN params it would refuse set to 0.0 (its "default").
+
+        PX4 and QGC write NaN for "unchanged" (the yaw of LOITER_UNLIM, say); ArduPilot
+        refuses a NaN anywhere but the yaw (param 4) of WAYPOINT / LAND / TAKEOFF /
+        VTOL_TAKEOFF / VTOL_LAND and param 3 of VTOL_LAND with MAV_MISSION_INVALID_PARAMn
+        (``AP_Mission::sanity_check_params``), so a PX4 plan would fail part-way through the
+        upload. Fence and rally items do not pass that check and are kept as they are.
+        """
+        plan = self.for_firmware(firmware)
+        if firmware != "ardupilot" or not plan.items:
+            return plan
+        # items[0] is ArduPilot's home row, its own (a .waypoints file's) or the placeholder.
+        items = plan.items[:1] + tuple(_ardupilot_params(item) for item in plan.items[1:])
+        return plan if items == plan.items else replace(plan, items=items)

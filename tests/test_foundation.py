@@ -1,5 +1,8 @@
 """The value types every package builds on."""
 
+import math
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -59,3 +62,29 @@ def test_mission_items_with_nan_params_compare_equal():
     b = MissionItem(seq=0, frame=3, command=16, param4=float("nan"))
     assert a == b and hash(a) == hash(b)
     assert a != MissionItem(seq=0, frame=3, command=16, param4=0.0)
+
+
+def test_upload_to_ardupilot_zeroes_only_the_nan_params_it_refuses():
+    # PX4/QGC write NaN for "unchanged" (the loiter yaw); ArduPilot refuses NaN outside the yaw
+    # of WAYPOINT/LAND/TAKEOFF/VTOL_* (INVALID_PARAMn), so those become 0 and the rest stay.
+    nan = float("nan")
+    items = (
+        MissionItem(seq=0, frame=6, command=Command.NAV_TAKEOFF, param4=nan, z=10),
+        MissionItem(seq=1, frame=6, command=Command.NAV_WAYPOINT, param4=nan, x=1, y=1, z=10),
+        MissionItem(seq=2, frame=6, command=Command.NAV_LOITER_UNLIM, param4=nan, x=1, y=1, z=10),
+        MissionItem(seq=3, frame=2, command=Command.DO_CHANGE_SPEED, param2=3.0, param3=nan),
+    )
+    px4 = Mission(items=items, planned_home=HomePosition(lat_deg=47.1, lon_deg=8.5))
+    takeoff, waypoint, loiter, speed = px4.for_upload("ardupilot").items[1:]
+    assert math.isnan(takeoff.param4) and math.isnan(waypoint.param4)
+    assert loiter.param4 == 0.0 and speed.param3 == 0.0 and speed.param2 == 3.0
+    # Numbering alone is lossless (files keep what was planned), and PX4 takes NaN as it is.
+    assert math.isnan(px4.for_firmware("ardupilot").items[3].param4)
+    assert px4.for_upload("px4") is px4
+    # An ArduPilot plan read from a file keeps its own home row and is cleaned the same way.
+    ardupilot = px4.for_firmware("ardupilot")
+    home_row = replace(ardupilot.items[0], z=123.0)
+    from_file = replace(ardupilot, items=(home_row, *ardupilot.items[1:]))
+    cleaned = from_file.for_upload("ardupilot")
+    assert cleaned.items[0].z == 123.0 and cleaned.items[3].param4 == 0.0
+    assert cleaned.for_upload("ardupilot") is cleaned

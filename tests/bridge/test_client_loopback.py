@@ -15,7 +15,6 @@ from builder_world import builder_mission
 from mavlink_bridge import loopback
 from mavlink_bridge.client import MissionClient, clear_mission, download_mission, upload_mission
 from mavlink_bridge.errors import (
-    InvalidParamError,
     MissionRejected,
     TransferTimeout,
     VehicleNotReady,
@@ -234,18 +233,13 @@ def test_builder_mission_verifies_against_what_the_firmware_really_stores(
     profile, flavour, end_action
 ):
     mission = builder_mission(flavour, end_action)
-    plan = mission.for_firmware(profile)
+    plan = mission.for_upload(profile)
     loiter = next((i for i in plan.items if i.command == 17), None)
-    if profile == "ardupilot" and loiter is not None and math.isnan(loiter.param4):
+    if profile == "ardupilot" and loiter is not None:
         # AP_Mission::sanity_check_params allows a NaN param4 only for NAV_WAYPOINT, LAND,
-        # TAKEOFF and VTOL_TAKEOFF / _LAND: a real ArduCopter refuses this LOITER_UNLIM. The
-        # builder should write 0 there (ArduCopter does not store the loiter yaw anyway).
-        with vehicle_and_link(profile, readback="firmware") as (vehicle, link):
-            with pytest.raises(InvalidParamError) as info:
-                upload_mission(link, mission)
-            assert (info.value.seq, info.value.param) == (loiter.seq, 4)
-            assert vehicle.stored(1) == ()  # the fence was not reached
-        return
+        # TAKEOFF and VTOL_TAKEOFF / _LAND: the PX4 flavour's NaN loiter yaw must reach a real
+        # ArduCopter as 0, or it refuses the item (INVALID_PARAM4) part-way through the upload.
+        assert loiter.param4 == 0.0
     with vehicle_and_link(profile, readback="firmware") as (vehicle, link):
         result = upload_mission(link, mission)
         assert result.verified and all(c.ok for c in result.comparisons)
