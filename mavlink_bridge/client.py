@@ -9,7 +9,8 @@ upload gets a placeholder there and a readback ignores what the vehicle puts in 
 On a lossy link a part whose upload the vehicle gave up (CANCELLED) or ended with
 MAV_MISSION_ERROR is sent again (``TransferConfig.upload_attempts``, default 2), and a
 verifying download the vehicle ended or that timed out is tried again
-(``readback_attempts``, default 8), each after the vehicle went quiet; the reasons are kept in
+(``readback_attempts``, default 8, per 100 items for downloads the vehicle ended part-way), each
+after the vehicle went quiet; the reasons are kept in
 `UploadResult.upload_errors` / `readback_errors`. A timeout of the upload itself (a silent
 vehicle) and a readback that differs are final.
 
@@ -293,7 +294,7 @@ class MissionClient:
         readback_errors: list[str] = []
         if verify:
             for kind, items in parts:
-                readback, tries = self._readback(kind, cancel, readback_errors)
+                readback, tries = self._readback(kind, len(items), cancel, readback_errors)
                 attempts += tries
                 retries += readback.retries
                 comparisons.append(
@@ -361,23 +362,38 @@ class MissionClient:
                 errors.append(f"{type(exc).__name__}: {exc}")
                 self._wait_quiet(kind, cancel)
 
-    def _readback(self, kind: int, cancel, errors: list[str]) -> tuple[TransferResult, int]:
-        """Download `kind` for verification, retried when the vehicle ends the download or it
-        times out (`TransferConfig.readback_attempts`); the reasons are appended to `errors`.
+    def _readback(
+        self, kind: int, count: int, cancel, errors: list[str]
+    ) -> tuple[TransferResult, int]:
+        """Download `kind` (`count` items sent) for verification, retried when the vehicle
+        ends the download or it times out (`TransferConfig.readback_attempts`); the reasons
+        are appended to `errors`.
 
         Retrying is safe: a download changes nothing on the vehicle, and a readback that
         completes is compared as it is (a mismatch is never retried away).
         """
-        attempts = self.config.readback_attempts
-        attempt = 0
+        limit = self.config.readback_attempts
+        # PX4 ends a download at the first stale duplicate request it gets, so on a
+        # duplicating link the chance that one whole readback gets through falls with the
+        # mission's length: endings part-way, each at a new item, get `limit` tries per 100
+        # items. Timeouts, endings before any item and an ending at an item seen before (a
+        # vehicle that always stops there) get `limit` in all.
+        mid_way_limit = limit * max(1, -(-count // 100))
+        ended_at: set[int] = set()
+        attempt = plain = 0
         while True:
             attempt += 1
             try:
                 result = download_items(self.link, mission_type=kind, cancel=cancel, **self._kw())
             except (MissionRejected, TransferTimeout) as exc:
-                if attempt == attempts:
-                    if attempts > 1:
-                        exc.args = (f"{exc.args[0]} (readback attempt {attempt} of {attempts})",)
+                seq = exc.seq if isinstance(exc, MissionRejected) else None
+                if not seq or seq in ended_at:
+                    plain += 1
+                else:
+                    ended_at.add(seq)
+                if plain >= limit or attempt >= mid_way_limit:
+                    if attempt > 1:
+                        exc.args = (f"{exc.args[0]} (readback attempt {attempt})",)
                     raise
                 errors.append(f"{type(exc).__name__}: {exc}")
                 # An ArduPilot upload restarted by a late duplicate of our MISSION_COUNT

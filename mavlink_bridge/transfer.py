@@ -191,7 +191,10 @@ class TransferConfig:
         the vehicle ends it (error ACK, e.g. PX4's "Req. WP was unexpected" after a stale
         duplicate request) or it times out (default 8: at the target link - 20 % loss, 5 %
         duplication and reordering - about one PX4 readback in four is ended that way, so 5
-        attempts would still fail 1 upload in ~600). Between attempts the client waits
+        attempts would still fail 1 upload in ~600). Downloads the vehicle ends part-way, each
+        at a different item, get this many attempts per 100 items: PX4 ends one at every stale
+        duplicate request, so a 500-item readback through 5 % duplication and reordering
+        gets through whole only about one time in five. Between attempts the client waits
         until the vehicle has been quiet for ``2 * timeout_s`` (at most ``stall_s`` more), so an
         ArduPilot upload restarted by a late duplicate of our MISSION_COUNT can time out first.
         A readback that completes but differs is never retried.

@@ -236,8 +236,44 @@ def test_readback_attempts_are_bounded_and_the_last_error_is_raised():
     config = TransferConfig(readback_attempts=3)
     with pytest.raises(MissionResultError) as info:
         MissionClient(link, clock=clock, config=config).upload(_plan())
-    assert "readback attempt 3 of 3" in str(info.value)
+    assert "readback attempt 3" in str(info.value)
     assert len(link.sent_of("MISSION_REQUEST_LIST")) == 3
+
+
+def _abort_download_at_each(seqs: list[int]):
+    """MISSION_REQUEST_INT handler: one PX4 download ending per entry of `seqs`, at that item
+    (stale duplicates arrive at random points of a long readback)."""
+    left = list(seqs)
+
+    def on_request(v, message):
+        if left and message.seq == left[0]:
+            left.pop(0)
+            v.ack(ERROR, message.mission_type, delay_s=0.0)
+            return
+        type(v).on_mission_request_int(v, message)
+
+    return on_request
+
+
+def test_a_long_readback_ended_part_way_at_new_items_gets_attempts_per_100_items():
+    # 250 items: 8 x 3 = 24 attempts for endings part-way, each at a new item; 12 endings
+    # (more than the plain 8) and the 13th readback gets through.
+    clock, link = _px4_link()
+    link.handlers["MISSION_REQUEST_INT"] = _abort_download_at_each([17 * k + 3 for k in range(12)])
+    result = MissionClient(link, clock=clock).upload(_plan(250))
+    assert result.verified and result.readback_attempts == 13
+    assert len(link.sent_of("MISSION_REQUEST_LIST")) == 13
+
+
+def test_a_readback_always_ended_at_the_same_item_gets_only_the_plain_attempts():
+    # A vehicle that stops at item 40 every time is not a random link artefact: 8 more tries
+    # after the first, not 24.
+    clock, link = _px4_link()
+    link.handlers["MISSION_REQUEST_INT"] = _abort_download_at(40, times=10**6)
+    with pytest.raises(MissionResultError) as info:
+        MissionClient(link, clock=clock).upload(_plan(250))
+    assert info.value.seq == 40
+    assert len(link.sent_of("MISSION_REQUEST_LIST")) == 1 + TransferConfig().readback_attempts
 
 
 def test_readback_waits_out_an_upload_the_vehicle_restarted_before_asking_again():
