@@ -28,7 +28,7 @@ if mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # pragma: no cover - guards a mis-or
 
 def item_to_message(
     item: MissionItem, *, target_system: int, target_component: int
-) -> mavlink.MAVLink_mission_item_int_message:
+) -> mavutil.mavlink.MAVLink_message:
     """``MISSION_ITEM_INT`` for `item`, addressed to the given target."""
     return mavlink.MAVLink_mission_item_int_message(
         target_system,

@@ -94,7 +94,7 @@ def _as_bridge_error(exc, operation: str, mission_type: int) -> BridgeError:
             mav_result[code], operation=operation, mission_type=mission_type
         )
     if code in (_BUSY, _PROTOCOL):
-        return MissionProtocolError(text)
+        return MissionProtocolError(text, operation=operation, mission_type=mission_type)
     return mission_error_for(1, operation=operation, mission_type=mission_type)
 
 

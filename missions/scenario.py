@@ -249,12 +249,14 @@ def _collect_lines(
                     key=_key_path((*path, key)),
                 )
             seen.add(key)
-            lines[(*path, key)] = key_node.start_mark.line + 1
-            _collect_lines(value_node, (*path, key), lines, source)
+            key_path = (*path, key)
+            lines[key_path] = key_node.start_mark.line + 1
+            _collect_lines(value_node, key_path, lines, source)
     elif isinstance(node, yaml.SequenceNode):
         for index, item in enumerate(node.value):
-            lines[(*path, index)] = item.start_mark.line + 1
-            _collect_lines(item, (*path, index), lines, source)
+            item_path = (*path, index)
+            lines[item_path] = item.start_mark.line + 1
+            _collect_lines(item, item_path, lines, source)
 
 
 def _line_for(lines: dict[tuple, int], path: tuple) -> int | None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import mavsdk.plugins.mission_raw as mavsdk_raw
 import pytest
 from loopback_helpers import fence_polygon, rally_points, waypoints
 from mavsdk import ComponentType, Configuration, Mavsdk  # a declared test dependency
@@ -154,3 +155,29 @@ def test_mavsdk_backend_reports_no_autopilot_as_link_error():
             MavsdkMissionClient(f"udpout:127.0.0.1:{quiet.getsockname()[1]}",
                                 discovery_timeout_s=0.5)
     assert mavsdk_url("tcp:127.0.0.1:5760") == "tcpout://127.0.0.1:5760"
+
+
+@pytest.mark.parametrize(
+    "code", [c for c in mavsdk_raw.MissionRawResult if c.name not in ("SUCCESS", "NEXT")],
+    ids=lambda c: c.name,
+)
+def test_every_mavsdk_failure_code_becomes_one_typed_bridge_error(code):
+    from mavlink_bridge.errors import (
+        BridgeError,
+        LinkError,
+        MissionProtocolError,
+        MissionRejected,
+        TransferTimeout,
+    )
+    from mavlink_bridge.mavsdk_backend import _as_bridge_error
+
+    failure = mavsdk_raw.MissionRawError(code, "upload_mission()")
+    error = _as_bridge_error(failure, "upload", 1)
+    assert isinstance(error, BridgeError) and str(error)
+    expected = {
+        "TIMEOUT": TransferTimeout, "NO_SYSTEM": LinkError, "BUSY": MissionProtocolError,
+        "PROTOCOL_ERROR": MissionProtocolError,
+    }.get(code.name, MissionRejected)  # fmt: skip
+    assert isinstance(error, expected)
+    if not isinstance(error, LinkError):
+        assert (error.operation, error.mission_type) == ("upload", 1)
