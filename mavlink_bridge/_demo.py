@@ -303,8 +303,10 @@ def run_demo(
     # An operator flying this on ArduPilot sets WPNAV_RADIUS to the safe value the builder
     # reports (the smallest corner slack); PX4 uses each waypoint's own radius.
     acceptance = min(radii) if radii else 1.0
+    home = plan.mission.planned_home
+    assert home is not None  # the builder always plans from a home
     simulator = FlightSimulator(
-        home=plan.mission.planned_home,
+        home=home,
         params=FlightParams(
             profile=profile,
             cruise_speed_m_s=scenario.drone.cruise_speed_m_s,

@@ -10,6 +10,7 @@ import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -92,6 +93,9 @@ def scenario_from_options(
             raise ScenarioError(
                 f"without a scenario file these are required: {', '.join(missing)}"
             )
+        # (for the type checker: `missing` was empty)
+        assert map_path is not None and start is not None and goals is not None
+        assert radius_m is not None
         path = Path(map_path)
         base = Scenario(
             name=path.stem,
@@ -126,7 +130,7 @@ def scenario_from_options(
             georef = replace(georef, home_alt_amsl_m=origin[2])
     if rotation_deg is not None:
         georef = replace(georef, rotation_deg=rotation_deg)
-    changes = {
+    changes: dict[str, Any] = {
         k: v
         for k, v in (
             ("resolution_m", resolution_m),

@@ -44,7 +44,7 @@ _HOW = {
 }
 
 # PX4 global-frame items: param index -> how (parse / format_mavlink_mission_item).
-_PX4 = {
+_PX4: dict[int, dict[int, str]] = {
     Command.NAV_WAYPOINT: {1: "f", 2: "f", 4: "yaw"},
     Command.NAV_LOITER_UNLIM: {3: "f", 4: "yaw"},
     19: {1: "f", 2: "flag", 3: "f", 4: "flag"},  # NAV_LOITER_TIME
@@ -62,7 +62,7 @@ _PX4 = {
 }
 
 # ArduCopter mission items (mission type 0): param index -> how.
-_AP_MISSION = {
+_AP_MISSION: dict[int, dict[int, str]] = {
     Command.NAV_WAYPOINT: {1: "u16"},  # cmd.p1 = hold time; radius etc. not stored on Copter
     Command.NAV_LOITER_UNLIM: {3: "abs_u16"},  # cmd.p1 = fabsf(p3), loiter_ccw = p3 < 0
     19: {1: "u16", 3: "sign", 4: "flag"},  # NAV_LOITER_TIME: p1, loiter_ccw, loiter_xtrack
@@ -84,14 +84,14 @@ _AP_MISSION = {
 # AP_Mission::stored_in_location: the commands that keep a frame and x / y / z.
 _AP_LOCATION = frozenset({16, 17, 18, 19, 21, 22, 30, 31, 82, 84, 85, 92, 94, 179, 189, 191, 201})
 
-_AP_FENCE = {
+_AP_FENCE: dict[int, dict[int, str]] = {
     Command.NAV_FENCE_RETURN_POINT: {},
     Command.NAV_FENCE_POLYGON_VERTEX_INCLUSION: {1: "u8"},  # AC_PolyFenceItem.vertex_count
     Command.NAV_FENCE_POLYGON_VERTEX_EXCLUSION: {1: "u8"},
     Command.NAV_FENCE_CIRCLE_INCLUSION: {1: "f"},  # AC_PolyFenceItem.radius
     Command.NAV_FENCE_CIRCLE_EXCLUSION: {1: "f"},
 }
-_AP_RALLY = {Command.NAV_RALLY_POINT: {}}
+_AP_RALLY: dict[int, dict[int, str]] = {Command.NAV_RALLY_POINT: {}}
 
 _FLT_EPSILON = float(np.finfo(np.float32).eps)  # AP_Math is_negative(): x <= -FLT_EPSILON
 
@@ -117,12 +117,13 @@ def param_rule(
         # Frame MISSION items keep param1-4 (params[0..3]); only global items are parsed.
         return _PX4.get(command) if positional else None
     if firmware == "ardupilot":
-        table = {
+        tables: dict[int, dict[int, dict[int, str]]] = {
             MissionType.MISSION: _AP_MISSION,
             MissionType.FENCE: _AP_FENCE,
             MissionType.RALLY: _AP_RALLY,
-        }.get(int(mission_type), {})
-        return table.get(command)
+        }
+        table = tables.get(int(mission_type))
+        return None if table is None else table.get(command)
     return None
 
 

@@ -9,6 +9,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import planner
 from mavlink_bridge._plan_files import georef_for
@@ -27,6 +28,9 @@ from missions.scenario import (
     load_scenario,
     resolve_scenario,
 )
+
+if TYPE_CHECKING:
+    from mavlink_bridge.relay import FaultyRelay
 
 # ---------------------------------------------------------------------------------------------
 # The simulated vehicle
@@ -58,9 +62,9 @@ class SimulatorOptions:
 
     def resolved(self, scenario: Scenario | None) -> SimulatorOptions:
         """These options with every None filled from `scenario` (if any) or the default."""
-        from_file = scenario is not None and scenario.source is not None
-        link = scenario.link if from_file else None
-        values = {}
+        from_file = scenario if scenario is not None and scenario.source is not None else None
+        link = from_file.link if from_file is not None else None
+        values: dict[str, Any] = {}
         for name, default in (("loss", 0.0), ("dup", 0.0), ("reorder", 0.0), ("corrupt", 0.0),
                               ("latency_ms", 0.0), ("seed", 0), ("signing_key", None),
                               ("capacity", None)):
@@ -68,7 +72,7 @@ class SimulatorOptions:
             values[name] = mine if mine is not None else (
                 getattr(link, name) if link is not None else default
             )
-        profile = self.profile or (scenario.profile if from_file else "px4")
+        profile = self.profile or (from_file.profile if from_file is not None else "px4")
         return replace(self, profile=profile, **values)
 
     @property
@@ -141,7 +145,7 @@ class SimulatedVehicle:
         from mavlink_bridge.loopback import LoopbackAutopilot
 
         host, port = split_listen(listen)
-        self._relay = None
+        self._relay: FaultyRelay | None = None
         inner = f"{host}:{port}" if not faults else "127.0.0.1:0"
         self.autopilot = LoopbackAutopilot(
             profile,
@@ -161,12 +165,13 @@ class SimulatedVehicle:
             if self._faults:
                 from mavlink_bridge.relay import FaultyRelay
 
-                self._relay = FaultyRelay(
+                relay = FaultyRelay(
                     listen=f"{host}:{port}",
                     forward_to=f"127.0.0.1:{self.autopilot.port}",
                     **self._faults,
                 )
-                self._relay.start()
+                self._relay = relay
+                relay.start()
         except OSError as exc:
             # The one boundary where socket errors become ours: a busy port, a bad address.
             self.stop()
@@ -221,11 +226,13 @@ def run_simulator(
     """
     home, scenario = _sim_home(options.scenario_or_map)
     options = options.resolved(scenario)
+    profile = options.profile
+    assert profile is not None  # resolved() fills it
     drone = scenario.drone if scenario is not None and scenario.source is not None else None
     simulator = FlightSimulator(
         home=home,
         params=FlightParams(
-            profile=options.profile,
+            profile=profile,
             cruise_speed_m_s=drone.cruise_speed_m_s if drone else options.cruise_speed_m_s,
             max_accel_m_s2=drone.max_accel_m_s2 if drone else options.max_accel_m_s2,
             time_scale=options.time_scale,
@@ -234,7 +241,7 @@ def run_simulator(
     key = load_key(options.signing_key) if options.signing_key is not None else None
     faults = fault_kwargs(options.loss, options.dup, options.reorder, options.corrupt,
                            options.latency_ms, options.seed)
-    vehicle = SimulatedVehicle(profile=options.profile, listen=options.listen, vehicle=simulator,
+    vehicle = SimulatedVehicle(profile=profile, listen=options.listen, vehicle=simulator,
                        signing_key=key, capacity=options.capacity, faults=faults)
     with vehicle:
         if on_ready is not None:

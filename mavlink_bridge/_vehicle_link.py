@@ -147,6 +147,7 @@ class PacketGate:
         if not (header.incompat_flags & _SIGNED) or len(buf) < _SIGNATURE_LEN + 12:
             self._counts["rejected_unsigned"] += 1
             return False
+        assert self._key is not None  # only called with signing on
         expected = hashlib.sha256(self._key + buf[:-6]).digest()[:6]
         if not hmac.compare_digest(expected, buf[-6:]):
             self._counts["rejected_bad_signature"] += 1

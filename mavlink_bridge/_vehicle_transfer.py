@@ -154,6 +154,8 @@ def item_from_wire(message) -> MissionItem:
 
 def item_to_wire(item: MissionItem, *, as_int: bool, target: tuple[int, int]):
     """``MISSION_ITEM_INT`` (or deprecated float ``MISSION_ITEM``) carrying `item`."""
+    x: float
+    y: float
     if as_int:
         x, y = item.x, item.y
         cls = mavlink.MAVLink_mission_item_int_message

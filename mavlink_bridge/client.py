@@ -183,13 +183,14 @@ class MissionClient:
         config: TransferConfig | None = None,
     ) -> None:
         self.link = link
-        self.target = target or getattr(link, "target", None)
-        if self.target is None:
+        found: Target | None = target or getattr(link, "target", None)
+        if found is None:
             raise LinkError(
                 "the link has no target vehicle yet: wait for its heartbeat "
                 "(connect() does) or pass target=Target(system=...)",
                 url=getattr(link, "url", None),
             )
+        self.target: Target = found
         if firmware is not None:
             _resolve_firmware(link, firmware)  # validate now
         self._firmware = firmware

@@ -350,7 +350,7 @@ class MavlinkLink:
             )
             return info
         waited = clock() - start
-        if seen:
+        if seen and target_system is not None:  # only a wrong target fills `seen`
             raise WrongSystemError(
                 f"{self.url}: no heartbeat from system {target_system} within {waited:.1f} s; "
                 f"autopilots seen: {sorted(seen)} (check --target-system)",

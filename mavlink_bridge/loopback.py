@@ -27,6 +27,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Mapping
+from typing import Any
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._process import run_until_signalled
@@ -189,9 +190,9 @@ class LoopbackAutopilot:
             not isinstance(signing_key, (bytes, bytearray)) or len(signing_key) != 32
         ):
             raise ValueError("signing_key must be 32 bytes")
-        for name, value in (("tick_hz", tick_hz), ("heartbeat_hz", heartbeat_hz)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        for name, rate in (("tick_hz", tick_hz), ("heartbeat_hz", heartbeat_hz)):
+            if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+                raise ValueError(f"{name} must be a positive number, got {rate!r}")
         if not (isinstance(not_ready_s, (int, float)) and not_ready_s >= 0):
             raise ValueError(f"not_ready_s must be >= 0, got {not_ready_s!r}")
         if udp_peers not in ("last", "all"):
@@ -204,7 +205,9 @@ class LoopbackAutopilot:
         self.system_id = system_id
         self.component_id = component_id
         caps = dict(DEFAULT_CAPACITY[profile])
-        if isinstance(capacity, int) and not isinstance(capacity, bool):
+        if isinstance(capacity, bool):
+            raise ValueError(f"capacity must be an int or a mapping, got {capacity!r}")
+        if isinstance(capacity, int):
             caps[0] = capacity
         elif capacity is not None:
             caps.update({int(k): int(v) for k, v in capacity.items()})
@@ -232,7 +235,7 @@ class LoopbackAutopilot:
         self._conn: socket.socket | None = None  # TCP client
         self._conn_parser = None
         self._peer: tuple[str, int] | None = None
-        self._server = None
+        self._server: Px4MissionServer | ArduPilotMissionServer | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._running = threading.Event()
@@ -301,7 +304,7 @@ class LoopbackAutopilot:
         sock.setblocking(False)
         self._sock = sock
         now = self._clock()
-        common = {
+        common: dict[str, Any] = {
             "store": self._store,
             "send": self._send,
             "statustext": self._statustext,
@@ -361,7 +364,7 @@ class LoopbackAutopilot:
                 for sock in ready:
                     self._receive(sock)
                 now = self._clock()
-                self._server.update(now)
+                self._mission_server.update(now)
                 if now >= next_heartbeat:
                     next_heartbeat = max(next_heartbeat + self._heartbeat_period, now)
                     self._send_heartbeat()
@@ -471,6 +474,12 @@ class LoopbackAutopilot:
 
     # -- dispatch -------------------------------------------------------------------------------
 
+    @property
+    def _mission_server(self) -> Px4MissionServer | ArduPilotMissionServer:
+        if self._server is None:
+            raise RuntimeError("the loopback autopilot is not started")
+        return self._server
+
     def _addressed_to_me(self, target_system: int, target_component: int) -> bool:
         return target_system in (0, self.system_id) and target_component in (0, self.component_id)
 
@@ -493,7 +502,7 @@ class LoopbackAutopilot:
                     mavlink.MAV_RESULT_UNSUPPORTED if result is None else result,
                 )
         else:
-            self._server.handle(message, self._clock())
+            self._mission_server.handle(message, self._clock())
 
     def _ack_command(self, message, command: int, result: int) -> None:
         self._send(
@@ -518,7 +527,7 @@ class LoopbackAutopilot:
             ok = (
                 math.isfinite(seq)
                 and seq == int(seq)
-                and not self._server.busy
+                and not self._mission_server.busy
                 and self._store.set_current(int(seq))
             )
             self._ack_command(

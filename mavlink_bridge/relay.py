@@ -225,10 +225,12 @@ class FaultyRelay:
     # -- loop -----------------------------------------------------------------------------------
 
     def _run(self) -> None:
+        gcs, vehicle = self._gcs_sock, self._vehicle_sock
+        assert gcs is not None and vehicle is not None  # bound by start() before the thread
         try:
             while not self._stop.is_set():
                 timeout = _LOOP_PERIOD_S if self._queue or self._holding() else 0.02
-                ready, _, _ = select.select([self._gcs_sock, self._vehicle_sock], [], [], timeout)
+                ready, _, _ = select.select([gcs, vehicle], [], [], timeout)
                 for sock in ready:
                     self._drain(sock)
                 self._release_due()
@@ -310,11 +312,14 @@ class FaultyRelay:
 
     def _deliver(self, direction: str, data: bytes) -> None:
         d = self._dirs[direction]
+        gcs, vehicle = self._gcs_sock, self._vehicle_sock
+        if gcs is None or vehicle is None:
+            return  # stopped: the sockets are closed
         try:
             if direction == UPLINK:
-                self._vehicle_sock.sendto(data, self._forward)
+                vehicle.sendto(data, self._forward)
             elif self._gcs_addr is not None:
-                self._gcs_sock.sendto(data, self._gcs_addr)
+                gcs.sendto(data, self._gcs_addr)
             else:
                 return  # nobody to deliver to yet: the datagram is lost, as on a real link
             with self._lock:

@@ -27,6 +27,7 @@ import sys
 import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FLIGHT_CHECK", "EXIT_LINK", "EXIT_NO_PATH", "main"]
 
@@ -44,7 +45,7 @@ class _UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse's hook: raise instead of exiting
+    def error(self, message: str) -> NoReturn:  # argparse's hook: raise instead of exiting
         raise _UsageError(f"{self.prog}: {message}")
 
 

@@ -154,12 +154,12 @@ def plan_legs(
     Raises the planner's errors (`planner.NoPathError`, `planner.EndpointError`) for the
     first leg that fails; they name that leg's start and goal.
     """
-    goals = [tuple(int(v) for v in g) for g in goals]
-    if not goals:
+    targets = [(int(g[0]), int(g[1])) for g in goals]
+    if not targets:
         raise MissionValueError("plan_legs needs at least one goal")
     legs = []
-    here = tuple(int(v) for v in start)
-    for goal in goals:
+    here = (int(start[0]), int(start[1]))
+    for goal in targets:
         legs.append(planner.plan_path(inflated, here, goal))
         here = goal
     return tuple(legs)
@@ -328,7 +328,7 @@ def build_mission(
 
 def _radius_notes(slack, radii, settings, first_seq) -> list[str]:
     """Per-waypoint clamps; `first_seq` is the seq of the first NAV_WAYPOINT."""
-    notes = []
+    notes: list[str] = []
     corners = slack[1:]
     if len(corners) == 0:
         return notes

@@ -147,7 +147,7 @@ def _scan_forward(mid, side_a, side_b, x: int, g: int) -> int:
             if before == _ZERO:
                 return g
         if stop != _ZERO:
-            k = int(trailing_zeros(stop))
+            k = int(trailing_zeros(stop))  # type: ignore[call-arg]  # numba intrinsic
             if (m >> np.uint64(k)) & _ONE == _ZERO:
                 return -1
             return p + k
@@ -169,7 +169,7 @@ def _scan_backward(mid, side_a, side_b, x: int, g: int) -> int:
             if after == _ZERO:
                 return g
         if stop != _ZERO:
-            k = 63 - int(leading_zeros(stop))
+            k = 63 - int(leading_zeros(stop))  # type: ignore[call-arg]  # numba intrinsic
             if (m >> np.uint64(k)) & _ONE == _ZERO:
                 return -1
             return lo + k

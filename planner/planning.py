@@ -407,29 +407,29 @@ def _finish(inflated, parts, expansions, start_in_band, goal_in_band,
     # Each part is reduced on its own: a band lead-in may only keep the clearance its cells
     # have, and a shortcut spanning it and the main route would drag that low target along
     # the whole chord (flying the band instead of the core the search chose).
-    cells = [parts[0][0]]
-    jumps = [parts[0][1]]
-    waypoints = []
-    waypoint_clearance = []
+    cell_parts = [parts[0][0]]
+    jump_parts = [parts[0][1]]
+    waypoint_parts = []
+    clearance_parts = []
     below = 0
     for number, (part_cells, part_jumps) in enumerate(parts):
         reduction = reduce_path(inflated, part_cells, part_jumps)
         skip = 1 if number else 0
         if number:
-            cells.append(part_cells[1:])
-            jumps.append(part_jumps[1:])
-        waypoints.append(np.asarray(reduction.waypoints, dtype=np.float64)[skip:])
-        waypoint_clearance.append(np.asarray(reduction.waypoint_clearance_m, dtype=float)[skip:])
+            cell_parts.append(part_cells[1:])
+            jump_parts.append(part_jumps[1:])
+        waypoint_parts.append(np.asarray(reduction.waypoints, dtype=np.float64)[skip:])
+        clearance_parts.append(np.asarray(reduction.waypoint_clearance_m, dtype=float)[skip:])
         below += len(reduction.segments_below_radius)
-    cells = np.concatenate(cells)
-    waypoints = np.concatenate(waypoints)
+    cells = np.concatenate(cell_parts)
+    waypoints = np.concatenate(waypoint_parts)
     legs = np.diff(waypoints, axis=0)
     length_cells = _octile_length(cells)
     return GridPath(
         cells=_readonly(cells),
-        jump_points=_readonly(np.concatenate(jumps).astype(np.int64)),
+        jump_points=_readonly(np.concatenate(jump_parts).astype(np.int64)),
         waypoints=_readonly(waypoints),
-        waypoint_clearance_m=_readonly(np.concatenate(waypoint_clearance)),
+        waypoint_clearance_m=_readonly(np.concatenate(clearance_parts)),
         length_cells=length_cells,
         length_m=length_cells * res,
         waypoints_length_m=float(np.hypot(legs[:, 0], legs[:, 1]).sum() * res),

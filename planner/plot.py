@@ -191,6 +191,7 @@ def plot_plan(
         `out_png`.
     """
     from matplotlib import colormaps
+    from matplotlib.artist import Artist
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import Normalize
     from matplotlib.figure import Figure
@@ -219,7 +220,7 @@ def plot_plan(
         interpolation="nearest",
         zorder=0,
     )
-    handles = [Patch(facecolor="black", label="obstacle")]
+    handles: list[Artist] = [Patch(facecolor="black", label="obstacle")]
     if inflated.mode != "none":
         handles.append(Patch(facecolor=cmap(norm(1.0)), label="safety band (colour = k)"))
     if any_opened:

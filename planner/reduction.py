@@ -142,10 +142,10 @@ def _candidates(cells: np.ndarray, jump_points) -> np.ndarray:
         for i, (x, y) in enumerate(cells.tolist()):
             index.setdefault((x, y), i)
         for x, y in jp.tolist():
-            i = index.get((x, y))
-            if i is None:
+            at = index.get((x, y))
+            if at is None:
                 raise ValueError(f"jump point {(x, y)} is not on the cell path")
-            marks[i] = True
+            marks[at] = True
     return np.flatnonzero(marks).astype(np.int64)
 
 
