@@ -13,6 +13,8 @@ before each corner so that the turn stays inside the acceptance radius. It switc
 waypoint once inside the acceptance radius, as PX4 multicopters do (``param2`` when > 0.01 m,
 else ``NAV_ACC_RAD``); the ``ardupilot`` profile ignores ``param2`` and uses a
 ``WPNAV_RADIUS``-like parameter, and holds integer seconds, as ArduCopter does.
+The guidance and point-mass dynamics live in `mavlink_bridge._flight_guidance`; this module
+is the vehicle: commands, modes, mission sequencing and telemetry.
 
 Simplifications, on purpose: no wind, sensor noise, battery or failsafes; no auto-disarm
 before takeoff (PX4 ``COM_DISARM_PRFLT``); RTL returns at the current altitude instead of
@@ -38,6 +40,15 @@ from enum import Enum
 import numpy as np
 import pymap3d
 
+from mavlink_bridge._flight_guidance import (
+    NavTarget,
+    at_xy,
+    corner_speed,
+    hold_velocity,
+    integrate,
+    track_velocity,
+    vertical_speed,
+)
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._trajectory import Trajectory, TrajectoryClearance, trajectory_clearance
 from mavlink_bridge.vehicle import (
@@ -79,8 +90,6 @@ _RESULT_FAILED = 4
 _MODE_FLAG_STABILIZE = 16
 _MODE_FLAG_GUIDED = 8
 _MODE_FLAG_AUTO = 4
-
-_VELOCITY_TAU_S = 0.25  # time constant of the simulated velocity loop
 
 _LANDED_ON_GROUND = 1
 _LANDED_IN_AIR = 2
@@ -207,22 +216,6 @@ class _Phase(Enum):
     LAND = "land"  # descending where it is
 
 
-@dataclass
-class _Target:
-    """The navigation goal of the item being executed, in the local frame."""
-
-    kind: str  # "takeoff", "waypoint", "land", "loiter", "rtl"
-    seq: int
-    east: float
-    north: float
-    up: float
-    radius: float
-    hold_s: float
-    from_east: float
-    from_north: float
-    v_end: float = 0.0  # speed allowed on arrival (corner speed; 0 = stop)
-
-
 class FlightSimulator:
     """A point-mass multicopter flying the stored mission (a `VehicleModel`).
 
@@ -256,7 +249,7 @@ class FlightSimulator:
         self._sim_time = 0.0
         self._last_now: float | None = None
         self._accumulator = 0.0
-        self._target: _Target | None = None
+        self._target: NavTarget | None = None
         self._seq: int | None = None  # item being executed
         self._first_seq = 0
         self._last_seq: int | None = None
@@ -515,7 +508,7 @@ class FlightSimulator:
         self._phase = _Phase.IDLE
         # Hover where it is: a target at the current position.
         e, n, u = self._pos
-        self._target = _Target(
+        self._target = NavTarget(
             kind="loiter", seq=-1, east=e, north=n, up=u, radius=0.0, hold_s=0.0,
             from_east=e, from_north=n,
         ) if u > 0.05 else None
@@ -535,7 +528,7 @@ class FlightSimulator:
         self._mode_name = "AUTO.LAND" if self.params.profile == "px4" else "LAND"
         e, n, _ = self._pos
         self._phase = _Phase.LAND
-        self._target = _Target(
+        self._target = NavTarget(
             kind="land", seq=-1, east=e, north=n, up=0.0, radius=0.0, hold_s=0.0,
             from_east=e, from_north=n,
         )
@@ -547,7 +540,7 @@ class FlightSimulator:
         # A mission's RTL item keeps the mission phase, so landing completes the mission.
         if seq < 0:
             self._phase = _Phase.RTL
-        self._target = _Target(
+        self._target = NavTarget(
             kind="rtl", seq=seq, east=0.0, north=0.0, up=max(u, 0.0),
             radius=0.3, hold_s=0.0, from_east=e, from_north=n,
         )
@@ -644,7 +637,7 @@ class FlightSimulator:
                 self._mode_name = "AUTO.RTL"
             return
         radius = self._acceptance_radius(item) if kind in ("waypoint", "loiter") else 0.3
-        target = _Target(
+        target = NavTarget(
             kind=kind, seq=int(item.seq), east=east, north=north, up=up, radius=radius,
             hold_s=max(hold, 0.0), from_east=e0, from_north=n0,
         )
@@ -677,7 +670,7 @@ class FlightSimulator:
         if self.params.profile == "px4":
             self._mode_name = "AUTO.LOITER"
         if u > 0.05:
-            self._target = _Target(
+            self._target = NavTarget(
                 kind="loiter", seq=-1, east=e, north=n, up=u, radius=0.0, hold_s=0.0,
                 from_east=e, from_north=n,
             )
@@ -696,7 +689,7 @@ class FlightSimulator:
             self.landed
             and target is not None
             and target.kind in ("land", "rtl")
-            and self._at_xy(target, 0.3)
+            and at_xy(self._pos, target, 0.3)
         )
         if not touched_down:
             self._landed_for = 0.0
@@ -721,14 +714,15 @@ class FlightSimulator:
                 self._integrate(dt, (0.0, 0.0), 0.0)  # brake and hover
             return
         if target.kind == "takeoff":
-            self._integrate(dt, (0.0, 0.0), self._vertical_speed(target.up - u))
+            self._integrate(dt, (0.0, 0.0), vertical_speed(self.params, target.up - u))
             if u >= target.up - p.altitude_acceptance_m:
                 self._advance(missions)
             return
-        if target.kind in ("land", "rtl") and self._at_xy(target, 0.3):
+        if target.kind in ("land", "rtl") and at_xy(self._pos, target, 0.3):
             # Over the landing point: descend, slowing near the ground.
             descent = -min(p.descent_rate_m_s, max(u, 0.05) * 2.0 + 0.2)
-            self._integrate(dt, self._hold_velocity(target), descent if u > 0 else 0.0)
+            over = hold_velocity(self._pos, target, self._speed)
+            self._integrate(dt, over, descent if u > 0 else 0.0)
             if self._pos[2] <= 0.0:
                 self._pos[2] = 0.0
                 self._vel = [0.0, 0.0, 0.0]
@@ -740,11 +734,11 @@ class FlightSimulator:
                     self._advance(missions)
             return
         # Horizontal navigation to the target along the planned segment.
-        vel_xy = self._track_velocity(target)
-        self._integrate(dt, vel_xy, self._vertical_speed(target.up - u))
+        vel_xy = track_velocity(self.params, self._pos, self._vel, target, self._speed)
+        self._integrate(dt, vel_xy, vertical_speed(self.params, target.up - u))
         if target.kind == "rtl":
             return
-        inside = self._at_xy(target, target.radius) and (
+        inside = at_xy(self._pos, target, target.radius) and (
             abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
         )
         if target.kind == "waypoint" and inside:
@@ -761,44 +755,16 @@ class FlightSimulator:
             self._mark_reached(target.seq)
             self._mission_complete = True
             self._current_dirty = True
-            self._target = _Target(**{**vars(target), "seq": -1})
+            self._target = NavTarget(**{**vars(target), "seq": -1})
 
-    def _at_xy(self, target: _Target, radius: float) -> bool:
-        return math.hypot(target.east - self._pos[0], target.north - self._pos[1]) <= radius
-
-    def _vertical_speed(self, error_up: float) -> float:
-        p = self.params
-        v = error_up * 1.5  # proportional approach to the target altitude
-        return max(-p.descent_rate_m_s, min(p.climb_rate_m_s, v))
-
-    def _hold_velocity(self, target: _Target) -> tuple[float, float]:
-        vx = (target.east - self._pos[0]) * 1.5
-        vy = (target.north - self._pos[1]) * 1.5
-        norm = math.hypot(vx, vy)
-        if norm > self._speed:
-            vx, vy = vx * self._speed / norm, vy * self._speed / norm
-        return (vx, vy)
-
-    def _corner_speed(self, target: _Target) -> float:
+    def _corner_speed(self, target: NavTarget) -> float:
         """Speed allowed when reaching `target`: 0 to stop, lower for sharper turns."""
         if target.kind != "waypoint" or target.hold_s > 0 or self._seq is None:
             return 0.0
         following = self._next_position(target.seq)
         if following is None:
             return 0.0
-        ax, ay = target.east - target.from_east, target.north - target.from_north
-        bx, by = following[0] - target.east, following[1] - target.north
-        la, lb = math.hypot(ax, ay), math.hypot(bx, by)
-        if la < 1e-6 or lb < 1e-6:
-            return 0.0
-        cos_turn = (ax * bx + ay * by) / (la * lb)
-        speed = self._speed * (1.0 + cos_turn) / 2.0
-        if cos_turn < math.cos(math.radians(10)):
-            # A point mass at speed v needs about v^2 / a to turn; keep that inside the
-            # acceptance radius so the flown corner stays near the planned one.
-            radius = max(target.radius, 0.1)
-            speed = min(speed, 0.7 * math.sqrt(self.params.max_accel_m_s2 * radius))
-        return speed
+        return corner_speed(target, following, self._speed, self.params.max_accel_m_s2)
 
     def _next_position(self, seq: int) -> tuple[float, float] | None:
         for item in self._items[seq + 1:]:
@@ -811,68 +777,8 @@ class FlightSimulator:
                 return None  # RTL / takeoff: treat as a full stop
         return None
 
-    def _track_velocity(self, target: _Target) -> tuple[float, float]:
-        p = self.params
-        e, n = self._pos[0], self._pos[1]
-        sx, sy = target.east - target.from_east, target.north - target.from_north
-        seg = math.hypot(sx, sy)
-        if seg < 1e-6:
-            return self._hold_velocity(target)
-        tx, ty = sx / seg, sy / seg
-        # Along-track distance left and signed cross-track error.
-        rx, ry = e - target.from_east, n - target.from_north
-        along = rx * tx + ry * ty
-        cross = -rx * ty + ry * tx
-        remaining = max(seg - along, 0.0)
-        # Brake so the speed is down to the corner speed where the vehicle switches (the edge
-        # of the acceptance radius), allowing for the velocity loop's lag; 70 % of the
-        # acceleration limit leaves the loop room to follow.
-        v_end = target.v_end
-        brake = 0.7 * p.max_accel_m_s2
-        to_switch = max(remaining - (target.radius if v_end > 0 else 0.0), 0.0)
-        current = math.hypot(self._vel[0], self._vel[1])
-        to_switch = max(to_switch - current * _VELOCITY_TAU_S, 0.0)
-        speed = min(self._speed, math.sqrt(v_end * v_end + 2.0 * brake * to_switch))
-        if remaining <= 1e-3 and v_end == 0.0:
-            return self._hold_velocity(target)
-        if along > seg:
-            # Overshot: come back to the waypoint.
-            return self._hold_velocity(target)
-        k_cross = 1.5  # 1/s: cross-track errors decay with ~0.7 s time constant
-        vx = tx * speed - (-ty) * cross * k_cross
-        vy = ty * speed - tx * cross * k_cross
-        norm = math.hypot(vx, vy)
-        limit = max(speed, 0.3)
-        if norm > limit:
-            vx, vy = vx * limit / norm, vy * limit / norm
-        return (vx, vy)
-
     def _integrate(self, dt: float, vel_xy: tuple[float, float], vel_up: float) -> None:
-        p = self.params
-        tau = _VELOCITY_TAU_S
-        ax = (vel_xy[0] - self._vel[0]) / tau
-        ay = (vel_xy[1] - self._vel[1]) / tau
-        a = math.hypot(ax, ay)
-        if a > p.max_accel_m_s2:
-            ax, ay = ax * p.max_accel_m_s2 / a, ay * p.max_accel_m_s2 / a
-        self._vel[0] += ax * dt
-        self._vel[1] += ay * dt
-        speed = math.hypot(self._vel[0], self._vel[1])
-        if speed > p.max_speed_m_s:
-            self._vel[0] *= p.max_speed_m_s / speed
-            self._vel[1] *= p.max_speed_m_s / speed
-        az_limit = 2.0 * p.max_accel_m_s2
-        az = max(-az_limit, min(az_limit, (vel_up - self._vel[2]) / tau))
-        self._vel[2] += az * dt
-        self._vel[2] = max(-p.descent_rate_m_s * 1.2, min(p.climb_rate_m_s * 1.2, self._vel[2]))
-        self._pos[0] += self._vel[0] * dt
-        self._pos[1] += self._vel[1] * dt
-        self._pos[2] += self._vel[2] * dt
-        if self._pos[2] <= 0.0:
-            self._pos[2] = 0.0
-            self._vel[2] = max(self._vel[2], 0.0)
-            if not self._armed:
-                self._vel = [0.0, 0.0, 0.0]
+        integrate(self.params, self._pos, self._vel, dt, vel_xy, vel_up, armed=self._armed)
 
     # -- telemetry ---------------------------------------------------------------------------
 
@@ -936,7 +842,7 @@ class FlightSimulator:
         if self._target is not None and self._target.kind == "takeoff":
             return _LANDED_TAKEOFF
         if self._target is not None and self._target.kind in ("land", "rtl") and (
-            self._at_xy(self._target, 0.3)
+            at_xy(self._pos, self._target, 0.3)
         ):
             return _LANDED_LANDING
         return _LANDED_IN_AIR
