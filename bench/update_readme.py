@@ -73,6 +73,12 @@ def _search_summary() -> str:
     return "\n".join(lines)
 
 
+def _hardening_summary() -> str:
+    # The one-paragraph figures of hardening.md; its tables are the sections above.
+    lines = _file("hardening.md").splitlines()
+    return "\n".join(f"- {line}" for line in lines if line and not line.startswith(("#", "|")))
+
+
 SECTIONS = {
     "inflation": lambda: _file("inflation_table.md"),
     "search": _search_summary,
@@ -83,6 +89,7 @@ SECTIONS = {
     "loss_target": lambda: _file("loss_target.md"),
     "fuzz_readers": lambda: _file("fuzz_readers.md"),
     "fuzz_mavlink": lambda: _file("fuzz_mavlink.md"),
+    "hardening": _hardening_summary,
 }
 
 
