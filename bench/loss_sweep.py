@@ -11,7 +11,7 @@ Timing: ``--timing fast`` (default) scales every timeout of client and vehicle b
 finishes in minutes; ``--timing spec`` uses the spec / firmware values (1.5 s, 250 ms, PX4 250 ms
 and 5 s, ArduPilot 1 s and 8 s).
 
-    python bench/loss_sweep.py --jobs 12          # 10/100/500 items x 0..40 % loss, 50 trials
+    python bench/loss_sweep.py --jobs 20          # 10/100/500 items x 0..40 % loss, 50 trials
     python bench/loss_sweep.py --target           # 100 x 100 items at 20 % loss, both profiles
     python bench/loss_sweep.py --quick            # CI smoke run
 
@@ -74,7 +74,9 @@ def _wait_idle(vehicle: LoopbackAutopilot, limit_s: float) -> None:
         time.sleep(0.01)
 
 
-def run_cell(profile, n_items, loss, trials, seed, scale) -> dict:
+def run_trials(profile, n_items, loss, first, count, seed, scale) -> dict:
+    """Trials ``first .. first + count - 1`` of one cell through their own vehicle and relay
+    (relay seed `seed`); the raw outcomes, merged into the cell's row by `_row`."""
     client_cfg, vehicle_timings = _timings(scale)
     spec = FaultSpec(loss=loss, dup=0.05, reorder=0.05)
     outcomes: dict[str, int] = {}
@@ -85,7 +87,7 @@ def run_cell(profile, n_items, loss, trials, seed, scale) -> dict:
     ) as vehicle, FaultyRelay(
         "127.0.0.1:0", f"127.0.0.1:{vehicle.port}", uplink=spec, downlink=spec, seed=seed
     ) as relay, connect(f"udpout:127.0.0.1:{relay.port}", heartbeat_timeout_s=30.0) as link:
-        for trial in range(trials):
+        for trial in range(first, first + count):
             _wait_idle(vehicle, 12.0 * scale + 1.0)
             mission = make_mission(n_items, variant=trial + 1)
             start = time.perf_counter()
@@ -103,6 +105,27 @@ def run_cell(profile, n_items, loss, trials, seed, scale) -> dict:
             else:
                 false_success += 1
         up, down = relay.counters("uplink"), relay.counters("downlink")
+    return {
+        "cell": (profile, n_items, loss), "trials": count, "seed": seed, "outcomes": outcomes,
+        "times": times, "retries": retries, "false_successes": false_success,
+        "packets": {"uplink_received": up.received, "uplink_dropped": up.dropped,
+                    "downlink_received": down.received, "downlink_dropped": down.dropped},
+    }  # fmt: skip
+
+
+def _row(chunks: list[dict]) -> dict:
+    """One cell's table row from its chunks of trials."""
+    profile, n_items, loss = chunks[0]["cell"]
+    trials = sum(c["trials"] for c in chunks)
+    outcomes: dict[str, int] = {}
+    packets: dict[str, int] = {}
+    for c in chunks:
+        for k, v in c["outcomes"].items():
+            outcomes[k] = outcomes.get(k, 0) + v
+        for k, v in c["packets"].items():
+            packets[k] = packets.get(k, 0) + v
+    times = [t for c in chunks for t in c["times"]]
+    retries = [r for c in chunks for r in c["retries"]]
     successes = outcomes.get("success", 0)
     return {
         "profile": profile,
@@ -111,18 +134,17 @@ def run_cell(profile, n_items, loss, trials, seed, scale) -> dict:
         "dup": 0.05,
         "reorder": 0.05,
         "trials": trials,
-        "seed": seed,
+        "seeds": sorted(c["seed"] for c in chunks),
         "successes": successes,
         "success_rate": successes / trials,
-        "false_successes": false_success,
+        "false_successes": sum(c["false_successes"] for c in chunks),
         "failures": {k: v for k, v in outcomes.items() if k != "success"},
         "median_s": statistics.median(times) if times else None,
         "p95_s": percentile(times, 95) if times else None,
         "median_retries": statistics.median(retries) if retries else None,
         "max_retries": max(retries) if retries else None,
-        "packets": {"uplink_received": up.received, "uplink_dropped": up.dropped,
-                    "downlink_received": down.received, "downlink_dropped": down.dropped},
-    }  # fmt: skip
+        "packets": packets,
+    }
 
 
 def _cell_seed(base: int, profile: str, n_items: int, loss: float) -> int:
@@ -190,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--target", action="store_true", help="100 x 100 items at 20 %% loss")
     parser.add_argument("--target-trials", type=int, default=100)
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--chunk", type=int, default=10, help="trials per worker task")
     parser.add_argument(
         "--jobs", type=int, default=1,
         help="cells run in parallel processes; a lossy upload mostly waits on timeouts "
@@ -207,20 +230,35 @@ def main(argv: list[str] | None = None) -> int:
         "_spec" if args.timing == "spec" else ""
     )
     note = _note(trials, args.timing, scale)
-    cells = [
-        (profile, n_items, loss, trials, _cell_seed(args.seed, profile, n_items, loss), scale)
+    # Each cell's trials run in chunks of --chunk, each chunk through its own vehicle and
+    # relay with its own seed, so that the long cells (500 items at high loss) spread over
+    # the workers too.
+    chunks = [
+        (profile, n_items, loss, first, min(args.chunk, trials - first),
+         _cell_seed(args.seed, profile, n_items, loss) + 1_000_000 * (first // args.chunk),
+         scale)
         for profile in args.profiles
         for n_items in sizes
         for loss in losses
-    ]
+        for first in range(0, trials, args.chunk)
+    ]  # fmt: skip
     # Largest, lossiest cells first so that parallel workers finish together.
-    cells.sort(key=lambda c: (c[1], c[2]), reverse=args.jobs > 1)
+    chunks.sort(key=lambda c: (c[1], c[2]), reverse=args.jobs > 1)
+    per_cell = {}
+    for c in chunks:
+        per_cell[c[:3]] = per_cell.get(c[:3], 0) + 1
     order = {p: i for i, p in enumerate(PROFILES)}
+    done: dict[tuple, list[dict]] = {}
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(run_cell, *cell) for cell in cells]
+        futures = [pool.submit(run_trials, *chunk) for chunk in chunks]
         for future in as_completed(futures):
-            r = future.result()
+            part = future.result()
+            cell = tuple(part["cell"])
+            done.setdefault(cell, []).append(part)
+            if len(done[cell]) < per_cell[cell]:
+                continue
+            r = _row(done[cell])
             rows.append(r)
             rows.sort(key=lambda r: (order[r["profile"]], r["items"], r["loss"]))
             sys.stderr.write(

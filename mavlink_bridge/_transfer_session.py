@@ -127,9 +127,12 @@ class TransferConfig:
         rather than the plan ended it - the vehicle's own give-up
         (``MAV_MISSION_OPERATION_CANCELLED``: ArduPilot after 8 s without an item) or
         ``MAV_MISSION_ERROR`` (PX4's "busy"; ArduPilot's answer to an item once it gave up,
-        when its CANCELLED was lost) - after waiting for the vehicle to go quiet as above
-        (default 2). Not retried: `TransferTimeout` (a silent vehicle; the ``stall_s`` bound
-        holds) and item rejections (UNSUPPORTED_FRAME, INVALID_PARAMx, NO_SPACE, DENIED, ...).
+        when its CANCELLED was lost) or a `TransferTimeout` while the vehicle was still heard
+        from (anything, its HEARTBEAT say, within the last ``2 * timeout_s``: it left our
+        transfer and its CANCELLED was lost) - after waiting for the vehicle to go quiet as
+        above (default 2). Not retried: a `TransferTimeout` with the vehicle silent altogether
+        (a dead link; the ``stall_s`` bound holds) and item rejections (UNSUPPORTED_FRAME,
+        INVALID_PARAMx, NO_SPACE, DENIED, ...).
         A genuine MAV_MISSION_ERROR rejection is simply met twice. The retried upload is the
         same plan, and it is still proven only by the readback.
     """
@@ -260,6 +263,9 @@ class Session:
         self.mission_type = int(mission_type)
         self.started = clock()
         self.texts: list[tuple[float, str]] = []
+        # When the target last sent anything at all (HEARTBEAT included): tells a vehicle that
+        # is alive but no longer in our transfer from a dead link.
+        self.last_heard: float | None = None
 
     # -- receive --------------------------------------------------------------------------
 
@@ -292,6 +298,7 @@ class Session:
             kind = message.get_type()
             if kind == "BAD_DATA" or not self._from_target(message):
                 continue
+            self.last_heard = self.clock()
             if kind == "STATUSTEXT":
                 self.texts.append((self.clock(), statustext_of(message)))
             if kind not in types:
@@ -373,15 +380,20 @@ class Session:
         return error
 
     def timeout(self, step: str, seq: int | None, retries: int) -> TransferTimeout:
+        now = self.clock()
+        heard = None if self.last_heard is None else now - self.last_heard
         return TransferTimeout(
             f"{mission_type_name(self.mission_type)} {self.operation}: no answer from system "
             f"{self.target.system} while waiting for {step} after {retries} retries "
-            f"({self.clock() - self.started:.1f} s)",
+            f"({now - self.started:.1f} s"
+            + ("" if heard is None else f"; last heard from {heard:.1f} s ago")
+            + ")",
             operation=self.operation,
             step=step,
             seq=seq,
             retries=retries,
             mission_type=self.mission_type,
+            heard_s_ago=heard,
         )
 
 

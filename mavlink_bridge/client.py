@@ -11,8 +11,8 @@ MAV_MISSION_ERROR is sent again (``TransferConfig.upload_attempts``, default 2),
 verifying download the vehicle ended or that timed out is tried again
 (``readback_attempts``, default 8, per 100 items for downloads the vehicle ended part-way), each
 after the vehicle went quiet; the reasons are kept in
-`UploadResult.upload_errors` / `readback_errors`. A timeout of the upload itself (a silent
-vehicle) and a readback that differs are final.
+`UploadResult.upload_errors` / `readback_errors`. An upload timeout with the vehicle silent
+altogether (no HEARTBEAT either: a dead link) and a readback that differs are final.
 
     with connect("udpin:0.0.0.0:14540") as link:
         result = upload_mission(link, mission)            # verify=True: read back, compare
@@ -353,15 +353,27 @@ class MissionClient:
                     firmware=self.firmware,
                     **self._kw(),
                 )
-            except (MissionCancelledByVehicle, MissionResultError) as exc:
-                # Not TransferTimeout: a vehicle that went silent will not answer a second
-                # attempt either, and the dead-link bound (stall_s) must hold.
+            except (MissionCancelledByVehicle, MissionResultError, TransferTimeout) as exc:
+                # A timeout is final when the vehicle went silent altogether (a dead link will
+                # not answer a second attempt, and the dead-link bound must hold); a vehicle
+                # still heard from (HEARTBEAT) has left our transfer, e.g. gave up and its
+                # CANCELLED was lost, and takes a new upload.
+                if isinstance(exc, TransferTimeout) and not self._alive(exc):
+                    raise
                 if attempt == attempts:
                     if attempts > 1:
                         exc.args = (f"{exc.args[0]} (upload attempt {attempt} of {attempts})",)
                     raise
                 errors.append(f"{type(exc).__name__}: {exc}")
                 self._wait_quiet(kind, cancel)
+
+    def _alive(self, timeout: TransferTimeout) -> bool:
+        # Heard from (a HEARTBEAT, at 1 Hz) within the last two step timeouts, well inside the
+        # mission-protocol silence that ended the transfer: the link is up. FinalAckLost has
+        # its own handling (the readback).
+        heard = timeout.heard_s_ago
+        window = 2 * self.config.timeout_s
+        return not isinstance(timeout, FinalAckLost) and heard is not None and heard <= window
 
     def _readback(
         self, kind: int, count: int, cancel, errors: list[str]

@@ -174,6 +174,10 @@ class TransferTimeout(BridgeError, TimeoutError):
     retries : int
         Retransmissions spent on this step.
     mission_type : int
+    heard_s_ago : float or None
+        How long before the timeout the vehicle last sent anything (a HEARTBEAT, say); None
+        if it sent nothing during the operation. A recent value means the link is alive and
+        the vehicle is simply no longer in the transfer.
     """
 
     def __init__(
@@ -185,12 +189,14 @@ class TransferTimeout(BridgeError, TimeoutError):
         seq: int | None = None,
         retries: int = 0,
         mission_type: int = 0,
+        heard_s_ago: float | None = None,
     ) -> None:
         self.operation = operation
         self.step = step
         self.seq = seq
         self.retries = retries
         self.mission_type = mission_type
+        self.heard_s_ago = heard_s_ago
         super().__init__(message)
 
 

@@ -17,10 +17,10 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 
 
-def run_script(name: str, out: Path) -> subprocess.CompletedProcess:
+def run_script(name: str, out: Path, *extra: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, MAVLINK20="1")
     return subprocess.run(
-        [sys.executable, str(REPO / "bench" / name), "--quick", "--out", str(out)],
+        [sys.executable, str(REPO / "bench" / name), "--quick", "--out", str(out), *extra],
         capture_output=True, text=True, env=env, cwd=REPO, timeout=300,
     )  # fmt: skip
 
@@ -40,7 +40,8 @@ def test_bench_upload_quick_writes_json_and_markdown(tmp_path):
 
 @pytest.mark.slow
 def test_loss_sweep_quick_reports_every_cell_and_no_false_success(tmp_path):
-    proc = run_script("loss_sweep.py", tmp_path)
+    # One trial per task on two workers: each cell's row is merged from its chunks.
+    proc = run_script("loss_sweep.py", tmp_path, "--chunk", "1", "--jobs", "2")
     assert proc.returncode == 0, proc.stderr  # non-zero means a false success
     data = json.loads((tmp_path / "loss_sweep.json").read_text())
     rows = data["rows"]
@@ -51,6 +52,7 @@ def test_loss_sweep_quick_reports_every_cell_and_no_false_success(tmp_path):
         assert row["false_successes"] == 0
         assert row["successes"] + sum(row["failures"].values()) == row["trials"] == 2
         assert row["dup"] == 0.05 and row["reorder"] == 0.05
+        assert len(set(row["seeds"])) == 2  # two chunks, each its own relay seed
         if row["successes"]:
             assert row["median_s"] > 0 and row["p95_s"] >= row["median_s"]
     lossless = [r for r in rows if r["loss"] == 0.0]

@@ -360,3 +360,47 @@ def test_upload_attempts_are_bounded_and_item_rejections_are_not_retried():
     with pytest.raises(UnsupportedFrameError):
         MissionClient(link, clock=clock).upload(_plan())
     assert len(link.sent_of("MISSION_COUNT")) == 1
+
+
+# -- a vehicle still in the transfer, or gone from it -----------------------------------------
+
+
+def _gives_up_at(seq: int, *, heartbeats: bool):
+    """MISSION_ITEM_INT handler: the vehicle leaves the upload when item `seq` arrives the
+    first time and its CANCELLED is lost (it just goes idle); with `heartbeats` it goes on
+    sending HEARTBEAT once a second, as a live vehicle does."""
+    gone: list[bool] = []
+
+    def on_item(v, message):
+        if message.seq == seq and not gone:
+            gone.append(True)
+            v.upload = None
+            if heartbeats:
+                beat = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)
+                for k in range(1, 40):
+                    v.reply(beat, delay_s=1.0 * k)
+            return
+        type(v).on_mission_item_int(v, message)
+
+    return on_item
+
+
+def test_an_upload_the_vehicle_left_silently_is_started_again_while_it_is_heard_from():
+    clock, link = _px4_link()
+    link.handlers["MISSION_ITEM_INT"] = _gives_up_at(2, heartbeats=True)
+    result = MissionClient(link, clock=clock).upload(_plan(5))
+    assert result.verified
+    (reason,) = result.upload_errors
+    assert reason.startswith("TransferTimeout") and "last heard from" in reason
+    assert len(link.sent_of("MISSION_COUNT")) == 2
+
+
+def test_an_upload_timeout_with_the_vehicle_silent_altogether_is_final():
+    clock, link = _px4_link()
+    link.handlers["MISSION_ITEM_INT"] = _gives_up_at(2, heartbeats=False)
+    t0 = clock()
+    with pytest.raises(TransferTimeout) as info:
+        MissionClient(link, clock=clock).upload(_plan(5))
+    assert info.value.operation == "upload" and info.value.seq == 2
+    assert len(link.sent_of("MISSION_COUNT")) == 1  # a dead link gets no second attempt
+    assert clock() - t0 <= TransferConfig().stall_s + 1.0
