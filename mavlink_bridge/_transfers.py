@@ -6,6 +6,7 @@ Part of `mavlink_bridge.pipeline`; see there.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -77,6 +78,7 @@ class TransferReport:
             )
         if self.file:
             lines.append(f"{'from' if self.operation == 'upload' else 'wrote'} {self.file}")
+        lines += [f"note: {note}" for note in self.notes]
         return lines
 
 
@@ -171,8 +173,41 @@ def upload_file(
         verified=result.verified,
         file=str(path),
         per_type={_type_name(t.mission_type): t.count for t in result.transfers},
-        notes=tuple(mission.notes),
+        notes=(*mission.notes, *_sent_changes(mission, result), *_link_events(result)),
     )
+
+
+def _sent_changes(mission, result) -> list[str]:
+    # What the vehicle was sent that differs from the file (Mission.for_upload): the operator
+    # should know the plan was changed, and where.
+    planned = mission.for_firmware(result.firmware).items
+    changed = [
+        f"item {a.seq} param{k + 1}"
+        for a, b in zip(planned, result.mission.items, strict=False)
+        for k, (pa, pb) in enumerate(zip(a.params, b.params, strict=True))
+        if math.isnan(pa) and not math.isnan(pb)
+    ]
+    if not changed:
+        return []
+    return [
+        "sent 0 instead of NaN (ArduPilot refuses NaN outside the yaw of WAYPOINT / LAND / "
+        "TAKEOFF): " + ", ".join(changed)
+    ]
+
+
+def _link_events(result) -> list[str]:
+    # What the lossy-link rules had to do: proof that it was the link, not the plan.
+    notes = [f"upload started again after {reason}" for reason in result.upload_errors]
+    for transfer in result.transfers:
+        notes += [f"not the end of the upload: {ack}" for ack in transfer.ignored_acks]
+    if result.final_ack_lost:
+        notes.append("the vehicle's final ACK was lost; the readback is the proof")
+    if result.readback_errors:
+        notes.append(
+            f"readback took {result.readback_attempts} attempts (last retried after "
+            f"{result.readback_errors[-1]})"
+        )
+    return notes
 
 
 def download_to_file(

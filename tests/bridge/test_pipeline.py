@@ -71,3 +71,27 @@ def test_plan_without_an_output_directory_writes_nothing(tmp_path: Path, monkeyp
     result = plan_scenario(load_scenario(resolve_scenario("paper_figure5")), None)
     assert result.files == {} and list(tmp_path.iterdir()) == []
     assert result.mission.items and result.as_dict()["files"] == {}
+
+
+def test_an_upload_report_lists_what_the_lossy_link_rules_did():
+    from mavlink_bridge._transfers import _link_events
+    from mavlink_bridge.client import UploadResult
+    from mavlink_bridge.transfer import TransferResult
+    from missions.mission import Mission
+
+    result = UploadResult(
+        mission=Mission(),
+        firmware="px4",
+        transfers=(TransferResult(operation="upload", mission_type=0,
+                                  ignored_acks=("MISSION_ACK MAV_MISSION_ERROR while item 1",)),),
+        final_ack_lost=(0,),
+        readback_attempts=3,
+        readback_errors=("MissionResultError: a", "MissionResultError: b"),
+        upload_errors=("TransferTimeout: c",),
+    )
+    notes = _link_events(result)
+    assert notes[0] == "upload started again after TransferTimeout: c"
+    assert notes[1].startswith("not the end of the upload: MISSION_ACK MAV_MISSION_ERROR")
+    assert "final ACK was lost" in notes[2]
+    assert notes[3] == "readback took 3 attempts (last retried after MissionResultError: b)"
+    assert _link_events(UploadResult(mission=Mission(), firmware="px4", transfers=())) == []

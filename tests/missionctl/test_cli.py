@@ -257,6 +257,26 @@ def test_upload_no_verify_and_explicit_firmware(capsys, tmp_path):
         assert len(autopilot.stored()) == 4  # home placeholder + 3
 
 
+def test_upload_says_which_nan_params_ardupilot_was_sent_as_zero(capsys, tmp_path):
+    # A PX4-style plan (QGC writes NaN for "keep yaw") ending in LOITER_UNLIM: ArduPilot refuses
+    # a NaN loiter yaw, so the upload sends 0 there and the operator is told where.
+    nan = float("nan")
+    items = (
+        MissionItem(seq=0, frame=3, command=22, param4=nan, z=10.0, x=473977000, y=85456000),
+        MissionItem(seq=1, frame=3, command=17, param4=nan, x=473978000, y=85457000, z=10.0),
+    )
+    path = tmp_path / "loiter.plan"
+    write_mission(Mission(items=items, planned_home=HomePosition(lat_deg=47.3977, lon_deg=8.5456)),
+                  path)
+    with LoopbackAutopilot("ardupilot", "127.0.0.1:0", readback="firmware") as autopilot:
+        code, out, err = run(capsys, "upload", str(path), "--connect", autopilot.address)
+        assert code == 0, err
+        assert "verified: read back equal" in out
+        (note,) = [line for line in out.splitlines() if line.startswith("note: sent 0")]
+        assert note.endswith(": item 2 param4")  # seq 2 on ArduPilot (home at 0); takeoff kept
+        assert autopilot.stored()[2].param4 == 0.0
+
+
 def test_signed_vehicle_rejects_an_unsigned_upload_and_accepts_a_signed_one(capsys, tmp_path):
     key = "5a" * 32
     plan_file = small_mission_file(tmp_path)
