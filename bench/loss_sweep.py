@@ -15,6 +15,10 @@ and 5 s, ArduPilot 1 s and 8 s).
     python bench/loss_sweep.py --target           # 100 x 100 items at 20 % loss, both profiles
     python bench/loss_sweep.py --quick            # CI smoke run
 
+Each cell's trials run in chunks (``--chunk``, default 10), each chunk through its own vehicle
+and relay with a seed that depends only on the cell and the chunk; ``--jobs`` runs chunks in
+parallel processes. Results are written after every finished cell.
+
 Writes ``bench/results/loss_sweep.{json,md}`` (or ``--out DIR``; ``--target`` writes
 ``loss_target``).
 """
@@ -215,10 +219,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--chunk", type=int, default=10, help="trials per worker task")
     parser.add_argument(
         "--jobs", type=int, default=1,
-        help="cells run in parallel processes; a lossy upload mostly waits on timeouts "
-             "(~7 %% of a core), so more jobs than cores is fine",
+        help="chunks of trials run in parallel processes; a lossy upload mostly waits on "
+             "timeouts (~7 %% of a core), so more jobs than cores is fine",
     )  # fmt: skip
     args = parser.parse_args(argv)
+    if args.chunk < 1 or args.jobs < 1:
+        parser.error("--chunk and --jobs must be >= 1")
     if args.quick:
         sizes, losses, trials = [10], [0.0, 0.2], 2
     elif args.target:
