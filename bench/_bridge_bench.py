@@ -1,20 +1,15 @@
-"""Shared pieces of the bridge benchmarks: missions, the independent stored-mission check, and
-atomic result files. Not a benchmark itself."""
+"""Shared pieces of the bridge benchmarks: missions and the independent stored-mission check.
+Not a benchmark itself (result files: `_results`)."""
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 from dataclasses import replace
-from pathlib import Path
 
 from missions.items import MissionItem
 from missions.mission import HomePosition, Mission
 
 HOME = HomePosition(lat_deg=47.3977, lon_deg=8.5456, alt_amsl_m=488.0)
-RESULTS = Path(__file__).parent / "results"
 
 
 def make_mission(n_items: int, *, variant: int = 0) -> Mission:
@@ -65,24 +60,3 @@ def percentile(values: list[float], q: float) -> float:
     k = (len(ordered) - 1) * q / 100.0
     low, high = math.floor(k), math.ceil(k)
     return ordered[low] + (ordered[high] - ordered[low]) * (k - low)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write `text` to `path` via a temp file in the same directory and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_results(out_dir: Path, name: str, data: dict, markdown: str) -> tuple[Path, Path]:
-    """``<name>.json`` and ``<name>.md`` in `out_dir` (atomically)."""
-    json_path, md_path = out_dir / f"{name}.json", out_dir / f"{name}.md"
-    write_atomic(json_path, json.dumps(data, indent=2, allow_nan=False) + "\n")
-    write_atomic(md_path, markdown)
-    return json_path, md_path

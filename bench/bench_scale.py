@@ -35,7 +35,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from bench.bench_search import machine, write_atomic  # noqa: E402
+from bench._results import write_atomic  # noqa: E402
+from bench.bench_search import machine  # noqa: E402
 from planner import DroneSpec, OccupancyGrid, inflate  # noqa: E402
 from planner.jps import JumpPointSearch  # noqa: E402
 

@@ -39,6 +39,7 @@ MOVINGAI = REPO / "tests" / "data" / "movingai"
 RESULTS = REPO / "bench" / "results"
 sys.path.insert(0, str(REPO))
 
+from bench._results import write_atomic  # noqa: E402
 from planner.astar import astar_search  # noqa: E402
 from planner.jps import JumpPointSearch  # noqa: E402
 from planner.movingai import read_movingai_map, read_scenarios  # noqa: E402
@@ -496,18 +497,6 @@ def build_ms(fn) -> float:
 
 
 # --- output -----------------------------------------------------------------------------------
-
-
-def write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def fmt(value, digits=4) -> str:

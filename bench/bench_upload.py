@@ -17,7 +17,8 @@ import sys
 import time
 from pathlib import Path
 
-from _bridge_bench import RESULTS, make_mission, stored_matches, write_results
+from _bridge_bench import make_mission, stored_matches
+from _results import RESULTS, write_results
 
 from mavlink_bridge import LoopbackAutopilot, connect, upload_mission
 

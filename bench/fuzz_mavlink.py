@@ -62,7 +62,8 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _bridge_bench import RESULTS, make_mission, stored_matches, write_results
+from _bridge_bench import make_mission, stored_matches
+from _results import RESULTS, write_results
 
 from mavlink_bridge import (
     BridgeError,

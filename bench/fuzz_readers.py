@@ -52,7 +52,7 @@ CORPUS = REPO / "tests" / "data" / "corpus"
 RESULTS = REPO / "bench" / "results"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _bridge_bench import write_results  # noqa: E402
+from _results import write_results  # noqa: E402
 
 import planner  # noqa: E402
 from missions import Mission, MissionError, dumps_mission, load_scenario, read_mission  # noqa: E402

@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _bridge_bench import RESULTS, write_results
+from _results import RESULTS, write_results
 
 
 def _load(directory: Path, name: str) -> dict | None:

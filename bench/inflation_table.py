@@ -30,7 +30,6 @@ import os
 import platform
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -40,6 +39,7 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(REPO))
 
+from bench._results import write_atomic  # noqa: E402
 from planner import DroneSpec, NoPathError, PlannerError, inflate, plan_path  # noqa: E402
 from planner.clearance import centre_clearance_m, point_clearance_m  # noqa: E402
 from planner.jps import JumpPointSearch  # noqa: E402
@@ -279,18 +279,6 @@ def render_markdown(result: dict) -> str:
     return "\n".join(lines)
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def run(maps: list[str], queries: int, quick: bool) -> dict:
     drone = DroneSpec(radius_m=RADIUS_CELLS, safety_margin_m=MARGIN_CELLS)
     rows = [run_map(name, queries) for name in maps]
@@ -332,8 +320,8 @@ def main(argv: list[str] | None = None) -> int:
     queries = args.queries or (24 if args.quick else 200)
     result = run(maps, queries, args.quick)
     args.out_dir.mkdir(parents=True, exist_ok=True)
-    _write_atomic(args.out_dir / "inflation_table.json", json.dumps(result, indent=2) + "\n")
-    _write_atomic(args.out_dir / "inflation_table.md", render_markdown(result))
+    write_atomic(args.out_dir / "inflation_table.json", json.dumps(result, indent=2) + "\n")
+    write_atomic(args.out_dir / "inflation_table.md", render_markdown(result))
     sys.stdout.write(render_markdown(result))
     return 0
 

@@ -33,7 +33,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from _bridge_bench import RESULTS, make_mission, percentile, stored_matches, write_results
+from _bridge_bench import make_mission, percentile, stored_matches
+from _results import RESULTS, write_results
 
 from mavlink_bridge import (
     BridgeError,

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
 import sys
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-RESULTS = ROOT / "bench" / "results"
+sys.path.insert(0, str(ROOT))
+
+from bench._results import RESULTS, write_atomic  # noqa: E402
 
 
 def _demote(markdown: str, levels: int = 3) -> str:
@@ -115,10 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     new = render(old)
     if args.check:
         return 0 if new == old else 1
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".README.", suffix=".tmp")
-    with os.fdopen(fd, "w") as handle:
-        handle.write(new)
-    os.replace(tmp, path)
+    write_atomic(path, new)
     return 0
 
 
