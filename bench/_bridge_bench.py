@@ -4,6 +4,7 @@ Not a benchmark itself (result files: `_results`)."""
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 
 from missions.items import MissionItem
@@ -60,3 +61,12 @@ def percentile(values: list[float], q: float) -> float:
     k = (len(ordered) - 1) * q / 100.0
     low, high = math.floor(k), math.ceil(k)
     return ordered[low] + (ordered[high] - ordered[low]) * (k - low)
+
+
+def wait_idle(vehicle, limit_s: float) -> None:
+    """Wait (at most `limit_s`) until the loopback `vehicle` is in no transfer: a failed upload
+    may leave it mid-transfer until its own timeout, and trials must start from an idle
+    vehicle to be independent."""
+    deadline = time.monotonic() + limit_s
+    while vehicle.busy and time.monotonic() < deadline:
+        time.sleep(0.01)

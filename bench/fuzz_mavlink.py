@@ -62,7 +62,7 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _bridge_bench import make_mission, stored_matches
+from _bridge_bench import make_mission, stored_matches, wait_idle
 from _results import RESULTS, write_results
 
 from mavlink_bridge import (
@@ -445,16 +445,10 @@ _CLIENT = TransferConfig(timeout_s=1.0, item_timeout_s=0.25, max_retries=5,
                          statustext_grace_s=0.1, not_ready_timeout_s=1.0)
 
 
-def _wait_idle(vehicle: LoopbackAutopilot, limit_s: float = 6.0) -> None:
-    deadline = time.monotonic() + limit_s
-    while vehicle.busy and time.monotonic() < deadline:
-        time.sleep(0.01)
-
-
 def _upload_trials(profile, vehicle, link, trials, monitor, outcomes, rng_variant) -> None:
     """`trials` uploads of 3-20 items; a success must be matched by the vehicle's store."""
     for trial in range(trials):
-        _wait_idle(vehicle)
+        wait_idle(vehicle, 6.0)
         mission = make_mission(3 + (trial * 7) % 18, variant=rng_variant + trial)
         if monitor is not None:
             monitor.expect(_expected_store(profile, mission, vehicle))
@@ -484,7 +478,7 @@ def _upload_trials(profile, vehicle, link, trials, monitor, outcomes, rng_varian
 
 def _still_works(vehicle: LoopbackAutopilot, signed: bool) -> bool:
     """A fresh client hears a heartbeat and uploads a 3-item mission that is stored exactly."""
-    _wait_idle(vehicle)
+    wait_idle(vehicle, 6.0)
     signing = SigningConfig(key=KEY) if signed else None
     try:
         with connect(vehicle.address, heartbeat_timeout_s=5.0, signing=signing,
@@ -558,7 +552,7 @@ def run_case(case: Case, seed: int) -> dict:
                         break
             injector.stop()
             # Round trip so the vehicle has processed every frame before counters are read.
-            _wait_idle(vehicle)
+            wait_idle(vehicle, 6.0)
             monitor.stop()
             after = vehicle.counters()
             client_counts = {k: v - client_before[k] for k, v in _client_counts(link).items()}

@@ -33,7 +33,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from _bridge_bench import make_mission, percentile, stored_matches
+from _bridge_bench import make_mission, percentile, stored_matches, wait_idle
 from _results import RESULTS, write_results
 
 from mavlink_bridge import (
@@ -71,14 +71,6 @@ def _timings(scale: float):
     return client, vehicle
 
 
-def _wait_idle(vehicle: LoopbackAutopilot, limit_s: float) -> None:
-    # A failed upload may leave the vehicle mid-transfer until its own timeout; trials must
-    # start from an idle vehicle to be independent.
-    deadline = time.monotonic() + limit_s
-    while vehicle.busy and time.monotonic() < deadline:
-        time.sleep(0.01)
-
-
 def run_trials(profile, n_items, loss, first, count, seed, scale) -> dict:
     """Trials ``first .. first + count - 1`` of one cell through their own vehicle and relay
     (relay seed `seed`); the raw outcomes, merged into the cell's row by `_row`."""
@@ -93,7 +85,7 @@ def run_trials(profile, n_items, loss, first, count, seed, scale) -> dict:
         "127.0.0.1:0", f"127.0.0.1:{vehicle.port}", uplink=spec, downlink=spec, seed=seed
     ) as relay, connect(f"udpout:127.0.0.1:{relay.port}", heartbeat_timeout_s=30.0) as link:
         for trial in range(first, first + count):
-            _wait_idle(vehicle, 12.0 * scale + 1.0)
+            wait_idle(vehicle, 12.0 * scale + 1.0)
             mission = make_mission(n_items, variant=trial + 1)
             start = time.perf_counter()
             try:
