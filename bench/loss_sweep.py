@@ -243,9 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     ]  # fmt: skip
     # Largest, lossiest cells first so that parallel workers finish together.
     chunks.sort(key=lambda c: (c[1], c[2]), reverse=args.jobs > 1)
-    per_cell = {}
-    for c in chunks:
-        per_cell[c[:3]] = per_cell.get(c[:3], 0) + 1
+    chunks_per_cell = -(-trials // args.chunk)
     order = {p: i for i, p in enumerate(PROFILES)}
     done: dict[tuple, list[dict]] = {}
     rows: list[dict] = []
@@ -255,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
             part = future.result()
             cell = tuple(part["cell"])
             done.setdefault(cell, []).append(part)
-            if len(done[cell]) < per_cell[cell]:
+            if len(done[cell]) < chunks_per_cell:
                 continue
             r = _row(done[cell])
             rows.append(r)
