@@ -93,6 +93,17 @@ def test_jps_and_astar_agree_exactly_on_benchmark_queries(benchmark):
 # --- differential against A* ---------------------------------------------------------------
 
 
+def _draw_query(draw, traversable):
+    """A start and a goal cell (x, y) among the traversable ones (one is opened if none is)."""
+    free = np.argwhere(traversable)
+    if len(free) == 0:
+        traversable[0, 0] = True
+        free = np.argwhere(traversable)
+    i = draw(st.integers(0, len(free) - 1))
+    j = draw(st.integers(0, len(free) - 1))
+    return (int(free[i][1]), int(free[i][0])), (int(free[j][1]), int(free[j][0]))
+
+
 @st.composite
 def maps_and_queries(draw):
     height = draw(st.integers(1, 40))
@@ -121,15 +132,7 @@ def maps_and_queries(draw):
         for _ in range(rng.integers(0, 12)):
             x0, y0 = rng.integers(0, width), rng.integers(0, height)
             traversable[y0 : y0 + rng.integers(1, 8), x0 : x0 + rng.integers(1, 8)] = False
-    free = np.argwhere(traversable)
-    if len(free) == 0:
-        traversable[0, 0] = True
-        free = np.argwhere(traversable)
-    i = draw(st.integers(0, len(free) - 1))
-    j = draw(st.integers(0, len(free) - 1))
-    start = (int(free[i][1]), int(free[i][0]))
-    goal = (int(free[j][1]), int(free[j][0]))
-    return traversable, start, goal
+    return (traversable, *_draw_query(draw, traversable))
 
 
 @settings(max_examples=400, deadline=None)
@@ -163,13 +166,7 @@ def long_sparse_maps(draw):
             traversable[: rng.integers(1, across + 1), x] = False
     if draw(st.booleans()):
         traversable = np.ascontiguousarray(traversable.T)  # vertical rays
-    free = np.argwhere(traversable)
-    if len(free) == 0:
-        traversable[0, 0] = True
-        free = np.argwhere(traversable)
-    i = draw(st.integers(0, len(free) - 1))
-    j = draw(st.integers(0, len(free) - 1))
-    return traversable, (int(free[i][1]), int(free[i][0])), (int(free[j][1]), int(free[j][0]))
+    return (traversable, *_draw_query(draw, traversable))
 
 
 @settings(max_examples=200, deadline=None)
