@@ -694,11 +694,10 @@ class ArduPilotMissionServer:
         if handler is None or not self._for_us(message):
             return
         mission_type = int(getattr(message, "mission_type", MISSION))
-        if handler is ArduPilotMissionServer._on_clear_all and mission_type == ALL:
-            handler(self, message, None, now)
-            return
         prot = self._protocols.get(mission_type)
         if prot is None:
+            # Also MISSION_CLEAR_ALL for 255 (MAV_MISSION_TYPE_ALL): there is no protocol for
+            # "all" (GCS_MAVLINK::handle_mission_clear_all; seen on ArduCopter 4.7.0-dev SITL).
             self._ack(_src(message), UNSUPPORTED, mission_type)
             return
         handler(self, message, prot, now)
@@ -820,15 +819,13 @@ class ArduPilotMissionServer:
         as_int = message.get_type() == "MISSION_REQUEST_INT"
         self._send(item_to_wire(item, as_int=as_int, target=src))
 
-    def _on_clear_all(self, message, prot: _ApItemProtocol | None, now: float) -> None:
+    def _on_clear_all(self, message, prot: _ApItemProtocol, now: float) -> None:
         src = _src(message)
-        prots = list(self._protocols.values()) if prot is None else [prot]
-        if any(p.receiving for p in prots):
-            self._ack(src, ERROR, int(message.mission_type))
+        if prot.receiving:
+            self._ack(src, ERROR, prot.mission_type)
             return
-        for p in prots:
-            self._store.replace_items(p.mission_type, (), current=0)
-        self._ack(src, ACCEPTED, int(message.mission_type))
+        self._store.replace_items(prot.mission_type, (), current=0)
+        self._ack(src, ACCEPTED, prot.mission_type)
 
     def _on_set_current(self, message, prot: _ApItemProtocol, now: float) -> None:
         self._store.set_current(int(message.seq))

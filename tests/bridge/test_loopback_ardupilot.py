@@ -13,7 +13,7 @@ from mavlink_bridge.vehicle import StationaryVehicle
 from missions.items import MissionItem
 from missions.mission import HomePosition
 
-ACCEPTED, ERROR, NO_SPACE, INVALID_PARAM1 = 0, 1, 4, 6
+ACCEPTED, ERROR, UNSUPPORTED, NO_SPACE, INVALID_PARAM1 = 0, 1, 3, 4, 6
 INVALID_SEQUENCE, DENIED, OPERATION_CANCELLED = 13, 14, 15
 HOME = HomePosition(lat_deg=47.3977, lon_deg=8.5456, alt_amsl_m=488.0)
 
@@ -176,6 +176,25 @@ def test_ardupilot_download_past_the_end_educates_the_gcs(ardupilot, raw_gcs):
     assert gcs.recv("MISSION_ACK").type == ACCEPTED
     gcs.mav.mission_request_int_send(1, 1, 0, 0)
     assert gcs.recv("MISSION_ITEM_INT").x == home_item().x
+
+
+def test_ardupilot_clear_all_of_type_255_is_unsupported_and_clears_nothing(ardupilot, raw_gcs):
+    """GCS_MAVLINK::handle_mission_clear_all finds no protocol for MAV_MISSION_TYPE_ALL (255)
+    and answers MAV_MISSION_UNSUPPORTED (as ArduCopter 4.7.0-dev SITL did); each type clears
+    on its own."""
+    gcs = raw_gcs(ardupilot.port)
+    assert gcs.upload(waypoints(3)).type == ACCEPTED
+    assert gcs.upload(fence_polygon(4), mission_type=1).type == ACCEPTED
+    assert gcs.upload(rally_points(2), mission_type=2).type == ACCEPTED
+    gcs.mav.mission_clear_all_send(1, 1, 255)
+    ack = gcs.recv("MISSION_ACK")
+    assert (ack.type, ack.mission_type) == (UNSUPPORTED, 255)
+    assert [len(ardupilot.stored(kind)) for kind in (0, 1, 2)] == [3, 4, 2]
+    for kind in (0, 1, 2):
+        gcs.mav.mission_clear_all_send(1, 1, kind)
+        ack = gcs.recv("MISSION_ACK")
+        assert (ack.type, ack.mission_type) == (ACCEPTED, kind)
+    assert [len(ardupilot.stored(kind)) for kind in (0, 1, 2)] == [0, 0, 0]
 
 
 def test_ardupilot_download_during_upload_is_denied(ardupilot, raw_gcs):
