@@ -74,6 +74,7 @@ class _Flight:
         self.armed = False
         self.was_armed = False
         self.current_seq: int | None = None
+        self.ever_current: set[int] = set()  # every seq MISSION_CURRENT reported while armed
         self.relative_alt_m = 0.0
         self.mode = -1
 
@@ -93,6 +94,8 @@ class _Flight:
             self.mode = int(message.custom_mode)
         elif kind == "MISSION_CURRENT":
             self.current_seq = int(message.seq)
+            if self.armed:
+                self.ever_current.add(self.current_seq)
         elif kind == "MISSION_ITEM_REACHED":
             if not self.reached or self.reached[-1] != message.seq:
                 self.reached.append(int(message.seq))
@@ -211,6 +214,9 @@ def fly_uploaded_mission(
     # GLOBAL_POSITION_INT (33) every 50 ms. A vehicle that refuses keeps its own rate (the
     # samples are then sparser, which the clearance measurement between them tolerates).
     flight.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 33, 50_000)
+    # MISSION_CURRENT (42) twice a second: ArduCopter sends it only at its stream rates (none
+    # on a SITL's SERIAL0 by default), and the final LAND is seen only as the current item.
+    flight.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 42, 500_000)
     for name, value in (params or {}).items():
         flight.set_param(name, value)
     arm = (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
@@ -244,9 +250,15 @@ def fly_uploaded_mission(
     while clock() < deadline:
         flight.pump(0.2)
         if lands:
-            # PX4 reports no MISSION_ITEM_REACHED for its final LAND: the end is the disarm
-            # after landing while that item is current.
-            at_end = last_seq in flight.reached or flight.current_seq == last_seq
+            # Neither firmware reports MISSION_ITEM_REACHED for its final LAND: the end is the
+            # disarm after landing once that item was current, or after the item before it was
+            # reached. (ArduCopter 4.7 makes item 1 current again as it disarms, so "current
+            # now" is not enough: seen on SITL, the flight was never called finished.)
+            at_end = (
+                last_seq in flight.reached
+                or last_seq in flight.ever_current
+                or (last_seq - 1) in flight.reached
+            )
             done = at_end and flight.was_armed and not flight.armed
         else:
             done = last_seq in flight.reached
