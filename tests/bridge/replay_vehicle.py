@@ -11,8 +11,10 @@ with the vehicle messages that followed the same request in the recording:
   answers are used up gets the last of them again;
 - a recorded request that had no answer before the same request was sent again (a
   retransmission in the recording) is merged with that next one;
-- every ``MISSION_ITEM_INT`` we send is compared with the one the recording has for that seq;
-  a difference, or a request the recording never saw, is kept in `divergences`.
+- every ``MISSION_ITEM_INT`` we send is compared with the recorded one it is matched with (the
+  same seq, in recorded order: a session that uploads twice, e.g. an interrupted upload and
+  the previous mission written back, has two items per seq); a difference, or a request the
+  recording never saw, is kept in `divergences`.
 
 The answers are the real firmware's bytes as decoded by pymavlink, rebuilt field for field.
 """
@@ -144,10 +146,6 @@ class ReplayVehicle:
         )
         if self.heartbeat is None:
             raise ValueError("the transcript has no autopilot HEARTBEAT")
-        recorded_items = {}
-        for entry in transcript.of("gcs", "MISSION_ITEM_INT"):
-            recorded_items.setdefault((entry.msg["mission_type"], entry.msg["seq"]), entry.msg)
-        self.recorded_items = recorded_items
         self.divergences: list[str] = []
         self.answered = 0
         self._mav = mavlink.MAVLink(None, srcSystem=vehicle[0], srcComponent=vehicle[1])
@@ -203,8 +201,6 @@ class ReplayVehicle:
         key = request_key(msg)
         if key is None:
             return
-        if msg["mavpackettype"] == "MISSION_ITEM_INT":
-            self._check_item(msg)
         queue = self.queues.get(key)
         if queue:
             exchange = queue.pop(0)
@@ -215,15 +211,14 @@ class ReplayVehicle:
             with self._lock:
                 self.divergences.append(f"request never recorded: {key}")
             return
+        if msg["mavpackettype"] == "MISSION_ITEM_INT":
+            self._check_item(msg, exchange.request)
         for answer in exchange.answers:
             self._send(answer)
         with self._lock:
             self.answered += 1
 
-    def _check_item(self, msg: dict) -> None:
-        recorded = self.recorded_items.get((msg["mission_type"], msg["seq"]))
-        if recorded is None:
-            return  # reported as an unrecorded request by the key lookup
+    def _check_item(self, msg: dict, recorded: dict) -> None:
         for name in ITEM_FIELDS:
             if not _same_value(msg[name], recorded[name]):
                 with self._lock:

@@ -27,8 +27,7 @@ from missions import MissionItem, MissionType, read_mission
 DATA = Path(__file__).parents[1] / "data"
 TRANSCRIPTS = DATA / "transcripts"
 PLAN = DATA / "sitl" / "warehouse.plan"  # what every recorded upload sent
-# Recorded so far: PX4 only (the ArduCopter SITL build did not finish in the recording
-# session; tests/sitl records it as ardupilot_*.jsonl when ARDUPILOT_SITL is set).
+# tests/sitl records them as <firmware>_<session>.jsonl (SITL_TRANSCRIPTS=DIR).
 FIRMWARES = tuple(
     firmware for firmware in ("px4", "ardupilot")
     if (TRANSCRIPTS / f"{firmware}_upload_readback.jsonl").exists()
@@ -155,6 +154,52 @@ def test_a_refused_item_is_the_recorded_typed_error(firmware, replay):
     with pytest.raises(MissionRejected) as caught:
         MissionClient(link).upload(broken)
     assert caught.value.result == recorded[0]
+
+
+def _recorded(session: str) -> tuple[str, ...]:
+    return tuple(f for f in FIRMWARES if (TRANSCRIPTS / f"{f}_{session}.jsonl").exists())
+
+
+@pytest.mark.parametrize("firmware", _recorded("replace_mission_only"))
+def test_a_plan_without_fence_and_rally_clears_them_as_on_the_real_firmware(firmware, replay):
+    """Whole-plan replace: the recorded vehicle held a fence and rally points; our upload of a
+    plan without them sends the same empty uploads (MISSION_COUNT 0) the real vehicle ACKed."""
+    transcript = load(firmware, "replace_mission_only")
+    emptied = {
+        e.msg["mission_type"] for e in transcript.of("gcs", "MISSION_COUNT") if e.msg["count"] == 0
+    }
+    assert emptied == {MissionType.FENCE, MissionType.RALLY}
+    vehicle, link = replay(transcript)
+    result = MissionClient(link).upload(replace(read_mission(PLAN), fence=(), rally=()))
+    assert result.verified
+    assert vehicle.divergences == []
+
+
+@pytest.mark.parametrize("firmware", _recorded("interrupted_upload"))
+def test_ctrl_c_mid_upload_is_cancelled_as_the_real_firmware_saw_it(firmware, replay):
+    """The recorded Ctrl-C after 4 items: we send MISSION_ACK OPERATION_CANCELLED, and on
+    ArduPilot (which stores items as they arrive) write the previous mission back, item for
+    item as the real vehicle took it; the result says the vehicle holds the previous mission."""
+    transcript = load(firmware, "interrupted_upload")
+    vehicle, link = replay(transcript)
+    recorder = Recorder(link)
+    old = read_mission(PLAN)
+    new_items = tuple(replace(i, x=i.x + 50, y=i.y + 50) if i.x else i for i in old.items)
+
+    def interrupt_after_four(done: int, _total: int) -> None:
+        if done >= 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt) as caught:
+        MissionClient(link).upload(replace(old, items=new_items), progress=interrupt_after_four)
+    recorder.detach()
+    assert caught.value.vehicle_holds.holds["mission"].startswith("previous")
+    cancelled = [
+        e for e in recorder.entries
+        if e.direction == "gcs" and e.type == "MISSION_ACK" and e.msg["type"] == 15
+    ]  # fmt: skip
+    assert cancelled
+    assert vehicle.divergences == []
 
 
 # -- the loopback autopilot against the same recordings ------------------------------------------
