@@ -214,11 +214,15 @@ def start_ardupilot(
     rng = random.Random()
     if instance is None:
         for _ in range(100):
-            instance = rng.randrange(5, 300)
+            # SITL keeps its instance in a uint8_t: -I 282 listens on 5760 + 10 * 26 (seen on
+            # 4.7.0-dev: the tier waited for a port that was never opened). Stay below 256.
+            instance = rng.randrange(5, 256)
             # SERIAL0..2 TCP ports and the simulator's UDP ports all move by 10 per instance.
             if all(_tcp_port_free(5760 + 10 * instance + k) for k in range(3)):
                 break
     assert instance is not None
+    if not 0 <= instance <= 255:
+        raise ValueError(f"ArduPilot SITL instance {instance} is not in 0..255 (a uint8_t)")
     udp_port = free_udp_port()
     extra = workdir / "extra.parm"
     values = {"SERIAL1_PROTOCOL": 2, **(params or {})}
