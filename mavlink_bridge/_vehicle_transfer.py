@@ -709,8 +709,10 @@ class ArduPilotMissionServer:
                 continue
             if now - prot.time_last_receive > self._timings.transfer_timeout_s:
                 self._stop(prot)
-                self._text(SEVERITY_WARNING, "Mission upload timeout")
+                # The ACK goes out at once, the text after it (GCS_SEND_TEXT is queued):
+                # recorded in ardupilot_stalled_upload.jsonl.
                 self._ack(prot.dest, OPERATION_CANCELLED, prot.mission_type)
+                self._text(SEVERITY_WARNING, "Mission upload timeout")
             elif now - prot.time_last_request > self._timings.request_interval_s:
                 self._request(prot, now)
 

@@ -96,7 +96,7 @@ def test_ardupilot_cancels_after_8s_without_items(ardupilot, raw_gcs, fake_clock
     fake_clock.advance(1.0)  # 8.35 s since the MISSION_COUNT
     ack = gcs.recv("MISSION_ACK")
     assert ack.type == OPERATION_CANCELLED
-    assert gcs.saw("STATUSTEXT", where=lambda m: m.text == "Mission upload timeout")
+    assert gcs.recv("STATUSTEXT", where=lambda m: m.text == "Mission upload timeout")
     assert not ardupilot.busy
 
 
