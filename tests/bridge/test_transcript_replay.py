@@ -9,6 +9,8 @@ the same refusals. The loopback profiles are checked against the same recordings
 
 from __future__ import annotations
 
+import itertools
+import statistics
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,6 +24,7 @@ from mavlink_bridge import (
     MissionRejected,
     connect,
 )
+from mavlink_bridge._mavlink import mavlink
 from missions import MissionItem, MissionType, read_mission
 
 DATA = Path(__file__).parents[1] / "data"
@@ -118,8 +121,9 @@ def test_clear_all_on_the_real_firmware(firmware, replay):
     client = MissionClient(link)
     client.clear(MissionType.ALL)
     left = client.download(TYPES).mission
-    # ArduPilot keeps its home at mission seq 0 after a clear; PX4 keeps nothing.
-    assert len(left.items) == (1 if firmware == "ardupilot" else 0)
+    # Nothing is left on either firmware: ArduCopter 4.7 too answers MISSION_COUNT 0 for the
+    # mission after a clear (its home row is not counted; recorded on SITL).
+    assert len(left.items) == 0
     assert left.fence == () and left.rally == ()
     assert vehicle.divergences == []
 
@@ -142,9 +146,12 @@ def test_the_recordings_cover_px4():
 @pytest.mark.parametrize("firmware", FIRMWARES)
 def test_a_refused_item_is_the_recorded_typed_error(firmware, replay):
     transcript = load(firmware, "refused_item")
+    # Not ACCEPTED, and not the NO_SPACE ArduCopter answers right after boot ("Only 0 items
+    # are supported", recorded in this session too: the client waited and tried again).
     recorded = [
-        e.msg["type"] for e in transcript.of("vehicle", "MISSION_ACK") if e.msg["type"] != 0
-    ]
+        e.msg["type"] for e in transcript.of("vehicle", "MISSION_ACK")
+        if e.msg["type"] not in (0, mavlink.MAV_MISSION_NO_SPACE)
+    ]  # fmt: skip
     assert recorded, "the recording has the vehicle's refusal"
     _, link = replay(transcript)
     plan = read_mission(PLAN)
@@ -180,18 +187,22 @@ def test_ctrl_c_mid_upload_is_cancelled_as_the_real_firmware_saw_it(firmware, re
     """The recorded Ctrl-C after 4 items: we send MISSION_ACK OPERATION_CANCELLED, and on
     ArduPilot (which stores items as they arrive) write the previous mission back, item for
     item as the real vehicle took it; the result says the vehicle holds the previous mission."""
+    import re
+
     transcript = load(firmware, "interrupted_upload")
+    # Where the recording stopped: "Ctrl-C after N items ..." (progress counts all parts).
+    stop_at = int(re.search(r"after (\d+) items", transcript.header["operations"][0]).group(1))
     vehicle, link = replay(transcript)
     recorder = Recorder(link)
     old = read_mission(PLAN)
     new_items = tuple(replace(i, x=i.x + 50, y=i.y + 50) if i.x else i for i in old.items)
 
-    def interrupt_after_four(done: int, _total: int) -> None:
-        if done >= 4:
+    def interrupt(done: int, _total: int) -> None:
+        if done >= stop_at:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt) as caught:
-        MissionClient(link).upload(replace(old, items=new_items), progress=interrupt_after_four)
+        MissionClient(link).upload(replace(old, items=new_items), progress=interrupt)
     recorder.detach()
     assert caught.value.vehicle_holds.holds["mission"].startswith("previous")
     cancelled = [
@@ -286,3 +297,90 @@ def test_a_downloaded_plan_file_carries_the_real_vehicles_home(firmware, tmp_pat
     else:  # ArduPilot: its home is mission seq 0
         first = vehicle_items(transcript, MissionType.MISSION)[0]
         assert home[:2] == [first.x / 1e7, first.y / 1e7]
+
+
+def _median(values) -> float:
+    return float(statistics.median(list(values)))
+
+
+@pytest.mark.parametrize("firmware", _recorded("stalled_upload"))
+def test_loopback_times_out_a_stalled_upload_as_the_real_firmware_does(firmware, raw_gcs):
+    """MISSION_COUNT 3, then silence. The real vehicle's re-request interval and the time to its
+    MISSION_ACK OPERATION_CANCELLED (from the recording) against the loopback profile's, run on
+    a fake clock in 0.1 s steps: the same messages, the same timing within one step or so."""
+    from loopback_helpers import FakeClock
+
+    real = load(firmware, "stalled_upload")
+    requests = [
+        e.t for e in real.of("vehicle", "MISSION_REQUEST", "MISSION_REQUEST_INT")
+        if e.msg["mission_type"] == 0
+    ]  # fmt: skip
+    acks = [e for e in real.of("vehicle", "MISSION_ACK") if e.msg["mission_type"] == 0]
+    assert acks and acks[0].msg["type"] == 15 and len(requests) >= 3
+    real_interval = _median(b - a for a, b in itertools.pairwise(requests))
+    real_timeout = acks[0].t - requests[0]
+    clock = FakeClock()
+    with LoopbackAutopilot(firmware, clock=clock) as vehicle:
+        gcs = raw_gcs(vehicle.port)
+        start = clock()
+        gcs.mav.mission_count_send(1, 1, 3, 0)
+        times, ack = [], None
+        while ack is None and clock() - start < 20.0:
+            message = gcs.recv(("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"),
+                               timeout=0.05)  # fmt: skip
+            if message is None:
+                clock.advance(0.1)
+            elif message.get_type() == "MISSION_ACK":
+                ack = message
+            else:
+                times.append(clock() - start)
+    assert ack is not None and ack.type == acks[0].msg["type"]
+    # ... and then the text, as the real vehicle sent it.
+    texts = [e for e in real.of("vehicle", "STATUSTEXT") if e.t >= acks[0].t]
+    assert texts and texts[0].msg["text"] == "Mission upload timeout"
+    assert gcs.recv("STATUSTEXT", where=lambda m: m.text == texts[0].msg["text"])
+    ours_interval = _median(b - a for a, b in itertools.pairwise(times))
+    assert abs(ours_interval - real_interval) <= 0.25, (times, requests)
+    assert abs((clock() - start - times[0]) - real_timeout) <= 0.5, (times, real_timeout)
+
+
+@pytest.mark.parametrize("firmware", _recorded("boot_no_space"))
+def test_loopback_refuses_an_upload_during_boot_as_the_real_firmware_did(firmware, raw_gcs):
+    """ArduCopter asked for 3 items about a second after it started: MAV_MISSION_NO_SPACE
+    (its mission storage reports 0 free items until it is ready). The loopback's not-ready
+    period answers the same MISSION_COUNT with the same ACK."""
+    real = load(firmware, "boot_no_space")
+    counts = [e.msg["count"] for e in real.of("gcs", "MISSION_COUNT")]
+    answers = [e.msg["type"] for e in real.of("vehicle", "MISSION_ACK")]
+    assert counts == [3] and answers == [mavlink.MAV_MISSION_NO_SPACE]
+    with LoopbackAutopilot(firmware, not_ready_s=30.0) as vehicle:
+        gcs = raw_gcs(vehicle.port)
+        gcs.mav.mission_count_send(1, 1, counts[0], 0)
+        ack = gcs.recv("MISSION_ACK")
+    assert ack is not None and ack.type == answers[0]
+
+
+@pytest.mark.parametrize("firmware", _recorded("signed_upload"))
+def test_a_signed_upload_to_the_real_firmware_is_verified(firmware, replay):
+    """The vehicle's answers over a MAVLink 2 signed link (ArduCopter SERIAL1 after
+    SETUP_SIGNING), replayed unsigned: the same protocol answers as an unsigned link's, so
+    the transfer logic is the same; the signatures themselves are tested on SITL."""
+    transcript = load(firmware, "signed_upload")
+    vehicle, link = replay(transcript)
+    result = MissionClient(link).upload(read_mission(PLAN))
+    assert result.verified and all(c.ok for c in result.comparisons)
+    assert vehicle.divergences == []
+
+
+@pytest.mark.parametrize("firmware", _recorded("unsigned_ignored"))
+def test_an_unsigned_request_to_a_signing_vehicle_gets_no_answer(firmware, replay):
+    """After signing was set up, the real vehicle answered nothing we sent unsigned on a
+    non-secure channel (heartbeats only): the client times out, it does not report success."""
+    from mavlink_bridge import TransferConfig, TransferTimeout
+
+    transcript = load(firmware, "unsigned_ignored")
+    answers = [e for e in transcript.entries if e.direction == "vehicle" and e.type != "HEARTBEAT"]
+    assert [e for e in answers if e.type.startswith("MISSION_")] == []
+    _, link = replay(transcript)
+    with pytest.raises(TransferTimeout):
+        MissionClient(link, config=TransferConfig(timeout_s=0.3, max_retries=1)).clear()

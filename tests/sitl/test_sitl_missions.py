@@ -72,6 +72,18 @@ def raw_download(link, mission_type: int, timeout_s: float = 30.0) -> list[Missi
     raise TimeoutError(f"raw download of type {mission_type}: got {len(items)} of {count}")
 
 
+def wait_for_home(link, timeout_s: float = 90.0) -> None:
+    """Until the vehicle answers HOME_POSITION (it has a GPS fix and a home). Before that
+    ArduCopter 4.7 reads home (mission seq 0) as 0 / 0 and refuses an upload right after boot
+    with MAV_MISSION_NO_SPACE ("Only 0 items are supported"; seen on SITL)."""
+    client = MissionClient(link, config=TransferConfig(timeout_s=1.0, max_retries=1))
+    deadline = time.monotonic() + timeout_s
+    while client.home_position() is None:
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no HOME_POSITION within {timeout_s:g} s")
+        time.sleep(1.0)
+
+
 def _same(a: MissionItem, b: MissionItem) -> bool:
     # `current` reflects the vehicle's state at the time of reading, not what is stored.
     # (MissionItem equality takes NaN params as equal.)
@@ -99,6 +111,7 @@ def test_upload_is_verified_and_read_back_equal_by_an_independent_reader(sitl):
 def test_download_on_a_new_link_returns_what_was_uploaded(sitl):
     plan = _plan()
     link = sitl.link()
+    wait_for_home(link)
     MissionClient(link).upload(plan)
     link.close()
     link = sitl.link()
@@ -207,3 +220,32 @@ def test_upload_through_a_lossy_relay_is_verified(sitl):
         f"\n{sitl.firmware}: lossy upload of {result.items} items verified in "
         f"{result.seconds:.1f} s, {result.retries} retries; uplink {up}, downlink {down}"
     )
+
+
+@pytest.mark.sitl("ardupilot")
+@pytest.mark.parametrize("firmware", ["ardupilot"])
+def test_a_stalled_upload_is_requested_again_and_then_cancelled(sitl):
+    """MISSION_COUNT, then silence: ArduPilot asks for item 0 again about once a second and
+    gives up after its upload timeout with MISSION_ACK OPERATION_CANCELLED (the recording is
+    the timing oracle the loopback profile is compared with)."""
+    link = sitl.link()
+    wait_for_home(link)
+    recorder = sitl.record(link, "stalled_upload", operations=["MISSION_COUNT 3, then silence"])
+    target = link.target
+    link.send(mavlink.MAVLink_mission_count_message(target.system, target.component, 3, 0))
+    deadline = time.monotonic() + 20.0
+    ack = None
+    while time.monotonic() < deadline and ack is None:
+        message = link.recv(0.2)
+        if message is None or getattr(message, "mission_type", None) != 0:
+            continue
+        if message.get_type() == "MISSION_ACK":
+            ack = message
+    assert ack is not None and ack.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    requests = [
+        e for e in recorder.entries
+        if e.direction == "vehicle" and e.type in ("MISSION_REQUEST", "MISSION_REQUEST_INT")
+    ]  # fmt: skip
+    assert len(requests) >= 3 and {e.msg["seq"] for e in requests} == {0}
+    # Nothing was written: a fresh vehicle holds at most its home row (seq 0).
+    assert len(raw_download(link, MissionType.MISSION)) <= 1

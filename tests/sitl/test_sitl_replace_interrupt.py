@@ -59,14 +59,19 @@ def test_ctrl_c_mid_upload_cancels_and_leaves_the_previous_mission(sitl):
         replace(i, x=i.x + 50, y=i.y + 50) if i.x else i for i in old.items
     )
     new = replace(old, items=new_items)
-    recorder = sitl.record(link, "interrupted_upload", operations=["Ctrl-C after 4 items"])
+    # Fence and rally go first: stop 4 items into the mission, where ArduPilot (which stores
+    # items as they arrive) already holds a prefix of the new mission.
+    stop_at = len(old.fence) + len(old.rally) + 4
+    recorder = sitl.record(
+        link, "interrupted_upload", operations=[f"Ctrl-C after {stop_at} items (4 of the mission)"]
+    )
 
-    def interrupt_after_four(done: int, _total: int) -> None:
-        if done >= 4:
+    def interrupt_in_the_mission(done: int, _total: int) -> None:
+        if done >= stop_at:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt) as caught:
-        client.upload(new, progress=interrupt_after_four)
+        client.upload(new, progress=interrupt_in_the_mission)
     holds = caught.value.vehicle_holds.holds
     assert holds["mission"].startswith("previous"), holds
     cancelled = [

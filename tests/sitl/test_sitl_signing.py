@@ -49,6 +49,8 @@ def test_signed_upload_is_verified_and_unsigned_or_wrongly_signed_links_are_refu
 
     signed = sitl.link(serial1, signing=SigningConfig(key=key))
     assert signed.vehicle is not None and signed.vehicle.signed
+    sitl.record(signed, "signed_upload", operations=[
+        "upload mission+fence+rally, verify", "SERIAL1 (UDP), MAVLink 2 signed"])  # fmt: skip
     plan = read_mission(PLAN)
     result = MissionClient(signed).upload(plan)
     assert result.verified and all(c.ok for c in result.comparisons)
@@ -59,6 +61,7 @@ def test_signed_upload_is_verified_and_unsigned_or_wrongly_signed_links_are_refu
 
     # Unsigned: the vehicle's (signed) heartbeats still reach us, but it ignores what we send.
     unsigned = sitl.link(serial1)
+    sitl.record(unsigned, "unsigned_ignored", operations=["clear all, unsigned, after signing"])
     short = TransferConfig(timeout_s=0.5, max_retries=2)
     with pytest.raises((TransferTimeout, LinkError)):
         MissionClient(unsigned, config=short).clear(MissionType.ALL)
