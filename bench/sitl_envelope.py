@@ -1,7 +1,10 @@
 """The tracking envelope of a firmware, measured from the tracks `bench/sitl_tracks.py` recorded.
 
-Reads ``tests/data/tracks/px4_turns_*.json`` (and ``px4_small_radius_*``, ``px4_wall_door_*``)
-and writes ``missions/envelopes/px4-1.15.2.json``: per (speed, turn angle, acceptance radius)
+Reads ``tests/data/tracks/<firmware>_turns_*.json`` (and ``_small_radius_*``, ``_wall_door_*``)
+and writes ``missions/envelopes/px4-1.15.2.json`` (``--firmware px4``, the default) or
+``missions/envelopes/arducopter-<version>.json`` (``--firmware ardupilot``, e.g.
+``arducopter-4.7.0-dev.json``): per (speed, turn angle, acceptance radius; for ArduCopter the
+radius is ``WPNAV_RADIUS``, which governs every corner whatever the item's param2)
 
 - ``outside_m``: the furthest the vehicle went outside the planned corner (overshoot: on the
   side away from the turn's centre), measured as the distance from the planned two-leg polyline;
@@ -14,13 +17,16 @@ and writes ``missions/envelopes/px4-1.15.2.json``: per (speed, turn angle, accep
 Each corner is measured in a window from half-way along its incoming leg to half-way along its
 outgoing leg (legs are 12 m, or 4 s of flight when longer). Usage::
 
-    python bench/sitl_envelope.py            # writes the envelope, prints the table
+    python bench/sitl_envelope.py                       # PX4: the envelope, the table
+    python bench/sitl_envelope.py --firmware ardupilot  # ArduCopter (no loopback comparison)
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -28,7 +34,22 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 TRACKS = REPO / "tests" / "data" / "tracks"
-OUT = REPO / "missions" / "envelopes" / "px4-1.15.2.json"
+ENVELOPES = REPO / "missions" / "envelopes"
+VEHICLE = {
+    "px4": "SIH quadrotor (sihsim_quadx), PX4 SITL, no wind",
+    "ardupilot": "ArduCopter SITL (--model +, built-in multicopter physics), no wind",
+}
+
+
+def envelope_path(firmware: str, version: str) -> Path:
+    """``px4-1.15.2.json`` / ``arducopter-4.7.0-dev.json`` from the recorded firmware version
+    (``"PX4 1.15.2 (4817c061)"``, ``"ArduCopter 4.7.0 dev (90700977)"``)."""
+    match = re.search(r"(\d+\.\d+\.\d+)(?: (dev|alpha|beta|rc))?", version)
+    if match is None:
+        raise ValueError(f"no version number in {version!r}")
+    number = match.group(1) + (f"-{match.group(2)}" if match.group(2) else "")
+    name = {"px4": "px4", "ardupilot": "arducopter"}[firmware]
+    return ENVELOPES / f"{name}-{number}.json"
 _EARTH_M_PER_DEG = 6378137.0 * math.pi / 180.0
 
 
@@ -192,11 +213,11 @@ def _loopback_door_clearance(doc: dict) -> float:
     return trajectory_clearance(trajectory, grid, georef, edge="open").min_clearance_m
 
 
-def build() -> dict:
+def build(firmware: str = "px4") -> dict:
     entries = []
     params = None
     version = None
-    for path in sorted(TRACKS.glob("px4_turns_*.json")):
+    for path in sorted(TRACKS.glob(f"{firmware}_turns_*.json")):
         doc = json.loads(path.read_text())
         params = params or doc["params"]
         version = version or doc["firmware_version"]
@@ -222,22 +243,33 @@ def build() -> dict:
     entries.sort(key=lambda e: (e["speed_m_s"], e["turn_deg"], e["acceptance_radius_m"]))
     small = [
         small_radius_metrics(json.loads(p.read_text()))
-        for p in sorted(TRACKS.glob("px4_small_radius_*.json"))
+        for p in sorted(TRACKS.glob(f"{firmware}_small_radius_*.json"))
     ]
     doors = []
-    for path in sorted(TRACKS.glob("px4_wall_door_*.json")):
+    for path in sorted(TRACKS.glob(f"{firmware}_wall_door_*.json")):
         doc = json.loads(path.read_text())
+        speed = (
+            doc["params"]["MPC_XY_CRUISE"] if firmware == "px4"
+            else doc["params"]["WPNAV_SPEED"] / 100.0
+        )  # fmt: skip
+        extra = {}
+        if firmware != "px4":
+            extra["wpnav_radius_m"] = doc["params"]["WPNAV_RADIUS"] / 100.0
         doors.append(
             {key: doc[key] for key in ("drone_radius_m", "safety_margin_m", "resolution_m",
                                        "planned_min_clearance_m", "flown_min_clearance_m",
                                        "flown_min_at_cell", "finished")}
-            | {"speed_m_s": doc["params"]["MPC_XY_CRUISE"], "track": path.name}
+            | {"speed_m_s": speed, **extra, "track": path.name}
         )  # fmt: skip
-    return {
+    loads = sorted(
+        {tuple(json.loads(p.read_text()).get("load_average_before") or ())
+         for p in TRACKS.glob(f"{firmware}_*.json")} - {()}
+    )  # fmt: skip
+    document = {
         "format": "jps-mission-planner tracking envelope 1",
-        "firmware": "px4",
+        "firmware": firmware,
         "firmware_version": version,
-        "vehicle": "SIH quadrotor (sihsim_quadx), PX4 SITL, no wind",
+        "vehicle": VEHICLE[firmware],
         "source": "bench/sitl_tracks.py -> tests/data/tracks, bench/sitl_envelope.py",
         "holds_for_params": params,
         "definitions": {
@@ -256,6 +288,18 @@ def build() -> dict:
         "small_acceptance_radius": small,
         "wall_door": doors,
     }
+    if firmware == "ardupilot":
+        document["definitions"]["acceptance_radius_m"] = (
+            "WPNAV_RADIUS in metres: ArduCopter ignores a waypoint's acceptance radius (param2); "
+            "its S-curve navigator starts the turn WPNAV_RADIUS before the corner and rounds it "
+            "on the inside"
+        )
+    if loads:
+        document["load_average_before_flights"] = {
+            "min_1min": min(v[0] for v in loads), "max_1min": max(v[0] for v in loads),
+            "cores": 2,
+        }  # fmt: skip
+    return document
 
 
 def compare_loopback(envelope: dict) -> dict:
@@ -305,8 +349,11 @@ def markdown_table(envelope: dict) -> str:
                 cells.append("not measured")
                 continue
             e = found[0]
-            # Twice the time of the leg at speed plus speeding up and braking at MPC_ACC_HOR.
-            nominal = e["leg_at_speed_s"] + speed / envelope["holds_for_params"]["MPC_ACC_HOR"]
+            # Twice the time of the leg at speed plus speeding up and braking at MPC_ACC_HOR
+            # (ArduCopter: WPNAV_ACCEL, cm/s/s).
+            held = envelope["holds_for_params"]
+            accel = held["MPC_ACC_HOR"] if "MPC_ACC_HOR" in held else held["WPNAV_ACCEL"] / 100
+            nominal = e["leg_at_speed_s"] + speed / accel
             slow = e["leg_s"] is None or e["leg_s"] > 2 * nominal
             extra = f" ({e['leg_s']:g} s)" if slow and e["leg_s"] is not None else ""
             cells.append(f"{e['outside_m']:.2f} / {e['inside_m']:.2f}{extra}")
@@ -314,13 +361,20 @@ def markdown_table(envelope: dict) -> str:
     return "\n".join(lines)
 
 
-def main() -> int:
-    envelope = build()
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    tmp = OUT.with_suffix(".json.tmp")
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--firmware", choices=("px4", "ardupilot"), default="px4")
+    args = parser.parse_args(argv)
+    envelope = build(args.firmware)
+    if envelope["firmware_version"] is None:
+        print(f"no {args.firmware}_turns_*.json tracks in {TRACKS}", file=sys.stderr)
+        return 2
+    out = envelope_path(args.firmware, envelope["firmware_version"])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(envelope, indent=1) + "\n")
-    tmp.replace(OUT)
-    print(f"{envelope['firmware_version']}  -> {OUT.relative_to(REPO)}")
+    tmp.replace(out)
+    print(f"{envelope['firmware_version']}  -> {out.relative_to(REPO)}")
     print(" v m/s  turn  acc m  outside  inside  closest  next-leg  max-next")
     for e in envelope["corners"]:
         print(
@@ -333,17 +387,21 @@ def main() -> int:
         print("small radius:", s)
     for d in envelope["wall_door"]:
         print("wall_door:", d)
+    if args.firmware != "px4":
+        # The loopback's flight model is fitted to PX4 only (it flies MAV_CMD_MISSION_START
+        # from the ground); the ArduCopter numbers are the SITL's alone.
+        return 0
     comparison = compare_loopback(envelope)
-    out = REPO / "bench" / "results" / "sitl_vs_loopback.json"
-    tmp = out.with_suffix(".json.tmp")
+    cmp_out = REPO / "bench" / "results" / "sitl_vs_loopback.json"
+    tmp = cmp_out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(comparison, indent=1) + "\n")
-    tmp.replace(out)
+    tmp.replace(cmp_out)
     worst = max(
         (abs(c[f"{k}_m_sitl"] - c[f"{k}_m_loopback"]) for c in comparison["corners"]
          for k in ("outside", "inside")),
         default=math.nan,
     )  # fmt: skip
-    print(f"loopback vs SITL: worst corner difference {worst:.3f} m -> {out.relative_to(REPO)}")
+    print(f"loopback vs SITL: worst corner difference {worst:.3f} m -> {cmp_out.relative_to(REPO)}")
     for d in comparison["wall_door"]:
         print("wall_door loopback:", d)
     return 0

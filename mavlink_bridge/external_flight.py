@@ -64,9 +64,12 @@ class ExternalFlight:
 
 
 class _Flight:
-    def __init__(self, link, clock: Callable[[], float]) -> None:
+    def __init__(
+        self, link, clock: Callable[[], float], on_message: Callable[[object], None] | None = None
+    ) -> None:
         self.link = link
         self.clock = clock
+        self.on_message = on_message
         self.target = link.target
         self.samples: list[tuple[float, float, float, float]] = []
         self.reached: list[int] = []
@@ -79,6 +82,8 @@ class _Flight:
         self.mode = -1
 
     def observe(self, message) -> None:
+        if self.on_message is not None:
+            self.on_message(message)
         kind = message.get_type()
         if message.get_srcSystem() != self.target.system:
             return
@@ -145,28 +150,40 @@ class _Flight:
             self.pump(1.0)
 
     def set_param(self, name: str, value: float, timeout_s: float = 10.0) -> None:
+        """PARAM_SET until a PARAM_VALUE confirms `value`."""
+        self._param(name, value, timeout_s)
+
+    def read_param(self, name: str, timeout_s: float = 10.0) -> float:
+        """PARAM_REQUEST_READ until the vehicle answers with PARAM_VALUE."""
+        return self._param(name, None, timeout_s)
+
+    def _param(self, name: str, value: float | None, timeout_s: float) -> float:
         deadline = self.clock() + timeout_s
         raw = name.encode()
         while self.clock() < deadline:
-            self.link.send(
-                mavlink.MAVLink_param_set_message(
+            if value is None:
+                request = mavlink.MAVLink_param_request_read_message(
+                    self.target.system, self.target.component, raw, -1
+                )
+            else:
+                request = mavlink.MAVLink_param_set_message(
                     self.target.system, self.target.component, raw, float(value),
                     mavlink.MAV_PARAM_TYPE_REAL32,
-                )
-            )  # fmt: skip
+                )  # fmt: skip
+            self.link.send(request)
             until = self.clock() + 1.0
             while (remaining := until - self.clock()) > 0:
                 message = self.link.recv(min(remaining, 0.1))
                 if message is None:
                     continue
                 self.observe(message)
-                if (
-                    message.get_type() == "PARAM_VALUE"
-                    and message.param_id == name
-                    and math.isclose(message.param_value, value, rel_tol=1e-6, abs_tol=1e-6)
-                ):
-                    return
-        raise LinkError(f"{name} = {value:g} was not confirmed by PARAM_VALUE", url=self.link.url)
+                if message.get_type() != "PARAM_VALUE" or message.param_id != name:
+                    continue
+                got = float(message.param_value)
+                if value is None or math.isclose(got, value, rel_tol=1e-6, abs_tol=1e-6):
+                    return got
+        wanted = "an answer" if value is None else f"{value:g}"
+        raise LinkError(f"{name} = {wanted} was not confirmed by PARAM_VALUE", url=self.link.url)
 
 
 def _takeoff_alt_m(mission: Mission) -> float:
@@ -186,6 +203,7 @@ def fly_uploaded_mission(
     ready_timeout_s: float = 120.0,
     flight_timeout_s: float = 600.0,
     clock: Callable[[], float] = time.monotonic,
+    on_message: Callable[[object], None] | None = None,
 ) -> ExternalFlight:
     """Arm, start and watch the mission `mission` that the vehicle holds (upload it first).
 
@@ -203,6 +221,9 @@ def fly_uploaded_mission(
         How long arming may be refused while the vehicle gets ready (GPS, EKF).
     flight_timeout_s : float
         From arming to the end of the mission.
+    on_message : callable, optional
+        Called with every message received during the flight (e.g. to keep the vehicle's own
+        ``time_boot_ms`` of each position report, as bench/sitl_tracks.py does).
 
     Raises
     ------
@@ -210,7 +231,7 @@ def fly_uploaded_mission(
         The vehicle still refused to arm or start after `ready_timeout_s`.
     TransferTimeout, LinkError
     """
-    flight = _Flight(link, clock)
+    flight = _Flight(link, clock, on_message)
     # GLOBAL_POSITION_INT (33) every 50 ms. A vehicle that refuses keeps its own rate (the
     # samples are then sparser, which the clearance measurement between them tolerates).
     flight.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 33, 50_000)

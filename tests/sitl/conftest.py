@@ -23,6 +23,7 @@ from sitl_process import (  # noqa: E402
     ENV_ARDUPILOT,
     ENV_PX4,
     SitlProcess,
+    autopilot_version,
     start_ardupilot,
     start_px4,
     wait_port,
@@ -30,37 +31,9 @@ from sitl_process import (  # noqa: E402
 from transcript import Recorder  # noqa: E402
 
 from mavlink_bridge import connect  # noqa: E402
-from mavlink_bridge._mavlink import mavlink  # noqa: E402
 
 FIRMWARES = ("px4", "ardupilot")
 BOOT_TIMEOUT_S = 90.0
-
-
-def autopilot_version(link, timeout_s: float = 5.0) -> str:
-    """``"4.7.0 (90700977)"``-style version from AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE)."""
-    target = link.target
-    deadline = time.monotonic() + timeout_s
-    next_request = 0.0
-    while time.monotonic() < deadline:
-        if time.monotonic() >= next_request:
-            link.send(
-                mavlink.MAVLink_command_long_message(
-                    target.system, target.component, 512, 0, 148, 0, 0, 0, 0, 0, 0
-                )
-            )
-            next_request = time.monotonic() + 1.0
-        message = link.recv(0.2)
-        if message is None or message.get_type() != "AUTOPILOT_VERSION":
-            continue
-        sw = int(message.flight_sw_version)
-        raw = bytes(message.flight_custom_version)
-        text = raw.split(b"\0")[0]
-        # ArduPilot: the git hash as ASCII; PX4: its first 8 bytes as binary, reversed.
-        printable = text and all(32 <= b < 127 for b in text)
-        digits = text.decode() if printable else raw[::-1].hex()
-        kind = {0: "dev", 64: "alpha", 128: "beta", 192: "rc", 255: "official"}.get(sw & 0xFF, "")
-        return f"{sw >> 24}.{(sw >> 16) & 0xFF}.{(sw >> 8) & 0xFF} {kind} ({digits[:8]})"
-    return "unknown"
 
 
 class SitlSession:

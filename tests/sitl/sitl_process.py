@@ -128,14 +128,34 @@ param set COM_DISARM_PRFLT -1
 """
 
 
+def _nice_by(increment: int | None):
+    """A `preexec_fn` that changes the child's niceness (negative raises it: root only; where
+    that is not allowed the child runs as we do)."""
+    if not increment:
+        return None
+
+    def apply() -> None:
+        with contextlib.suppress(OSError):
+            os.nice(increment)
+
+    return apply
+
+
 def start_px4(
     binary: str | os.PathLike,
     workdir: Path,
     *,
     home: tuple[float, float, float] = (47.397742, 8.545594, 488.0),
     instance: int | None = None,
+    params: dict[str, float] | None = None,
+    nice: int | None = None,
 ) -> SitlProcess:
-    """Start PX4 SITL (SIH) in `workdir`; returns once the process runs (not yet booted)."""
+    """Start PX4 SITL (SIH) in `workdir`; returns once the process runs (not yet booted).
+
+    `params` are set after ours in ``px4-rc.params`` (e.g. ``SDLOG_MODE -1``: no flight log).
+    `nice` changes the process's niceness: SIH simulates in real time and, starved of CPU on
+    a loaded machine, its estimator fails; bench/sitl_tracks.py raises it a little (-5).
+    """
     binary = Path(binary).resolve()
     romfs = binary.parent.parent / "etc"
     if not (romfs / "init.d-posix" / "rcS").is_file():
@@ -145,7 +165,8 @@ def start_px4(
     rc_dir = workdir / "rc"
     rc_dir.mkdir(exist_ok=True)
     (rc_dir / "px4-rc.mavlink").write_text(_PX4_MAVLINK_RC.format(local=local, remote=remote))
-    (rc_dir / "px4-rc.params").write_text(_PX4_PARAMS_RC)
+    extra = "".join(f"param set {name} {value:g}\n" for name, value in (params or {}).items())
+    (rc_dir / "px4-rc.params").write_text(_PX4_PARAMS_RC + extra)
     if instance is None:
         instance = random.Random().randrange(20, 200)
     env = dict(os.environ)
@@ -169,6 +190,7 @@ def start_px4(
             stdout=log,
             stderr=subprocess.STDOUT,
             start_new_session=True,  # its own process group, killed by its PID
+            preexec_fn=_nice_by(nice),
         )
     return SitlProcess(
         firmware="px4",
@@ -198,11 +220,13 @@ def start_ardupilot(
     instance: int | None = None,
     speedup: float = 1.0,
     params: dict[str, float] | None = None,
+    nice: int | None = None,
 ) -> SitlProcess:
     """Start ArduCopter SITL in `workdir`; returns once the process runs (not yet booted).
 
     `params` are loaded after the copter defaults (a second ``--defaults`` file); SERIAL1 speaks
-    MAVLink 2 (its default would be MAVLink 1, which has no mission_type field).
+    MAVLink 2 (its default would be MAVLink 1, which has no mission_type field). `nice` as for
+    `start_px4`.
     """
     binary = Path(binary).resolve()
     defaults = ardupilot_defaults(binary)
@@ -247,6 +271,7 @@ def start_ardupilot(
             stdout=log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            preexec_fn=_nice_by(nice),
         )
     return SitlProcess(
         firmware="ardupilot",
@@ -275,3 +300,33 @@ def wait_port(process: SitlProcess, timeout_s: float = 180.0) -> None:
                 return
         time.sleep(0.5)
     raise TimeoutError(f"{process.connect_url} did not open within {timeout_s:g} s")
+
+
+def autopilot_version(link, timeout_s: float = 5.0) -> str:
+    """``"4.7.0 dev (90700977)"``-style version from AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE),
+    ``"unknown"`` if the vehicle does not answer within `timeout_s`."""
+    from mavlink_bridge._mavlink import mavlink
+
+    target = link.target
+    deadline = time.monotonic() + timeout_s
+    next_request = 0.0
+    while time.monotonic() < deadline:
+        if time.monotonic() >= next_request:
+            link.send(
+                mavlink.MAVLink_command_long_message(
+                    target.system, target.component, 512, 0, 148, 0, 0, 0, 0, 0, 0
+                )
+            )
+            next_request = time.monotonic() + 1.0
+        message = link.recv(0.2)
+        if message is None or message.get_type() != "AUTOPILOT_VERSION":
+            continue
+        sw = int(message.flight_sw_version)
+        raw = bytes(message.flight_custom_version)
+        text = raw.split(b"\0")[0]
+        # ArduPilot: the git hash as ASCII; PX4: its first 8 bytes as binary, reversed.
+        printable = text and all(32 <= b < 127 for b in text)
+        digits = text.decode() if printable else raw[::-1].hex()
+        kind = {0: "dev", 64: "alpha", 128: "beta", 192: "rc", 255: "official"}.get(sw & 0xFF, "")
+        return f"{sw >> 24}.{(sw >> 16) & 0xFF}.{(sw >> 8) & 0xFF} {kind} ({digits[:8]})"
+    return "unknown"
