@@ -289,6 +289,19 @@ def build(firmware: str = "px4") -> dict:
         "wall_door": doors,
     }
     if firmware == "ardupilot":
+        # The grid's axes, set per flight: not one value the whole envelope holds for.
+        varied = ("WPNAV_SPEED", "WPNAV_RADIUS")
+        others = [json.loads(p.read_text())["params"] for p in TRACKS.glob("ardupilot_*.json")]
+        for name in {k for o in others for k in o} - set(varied):
+            if len({o.get(name) for o in others}) > 1:
+                raise ValueError(f"{name} differs between the recorded ArduCopter tracks")
+        document["holds_for_params"] = {
+            k: v for k, v in (params or {}).items() if k not in varied
+        }
+        document["varied_params"] = {
+            "WPNAV_SPEED": "speed_m_s * 100 (cm/s), set before each flight",
+            "WPNAV_RADIUS": "acceptance_radius_m * 100 (cm), set before each flight",
+        }
         document["definitions"]["acceptance_radius_m"] = (
             "WPNAV_RADIUS in metres: ArduCopter ignores a waypoint's acceptance radius (param2); "
             "its S-curve navigator starts the turn WPNAV_RADIUS before the corner and rounds it "
