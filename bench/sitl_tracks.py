@@ -51,6 +51,7 @@ import json
 import math
 import os
 import random
+import re
 import signal
 import sys
 import tempfile
@@ -427,8 +428,13 @@ def _boot(firmware: str, binary: Path, instance: int | None):
         sitl.stop()
         raise
     flight = Flight(link)
-    name = {"px4": "PX4", "ardupilot": "ArduCopter"}[firmware]
-    version = f"{name} {autopilot_version(link)}"
+    reported = autopilot_version(link)  # "1.15.2 dev (4817c061)"
+    if firmware == "px4":
+        # As the PX4 tracks and envelope name it: "PX4 1.15.2 (4817c061)" (SITL builds report
+        # the "dev" type even at a release tag).
+        version = "PX4 " + re.sub(r" (dev|alpha|beta|rc|official) \(", " (", reported)
+    else:
+        version = f"ArduCopter {reported}"
     print(f"{version}, pid {sitl.pid}, {sitl.connect_url}", flush=True)
     return sitl, flight, MissionClient(link), version
 
