@@ -48,8 +48,8 @@ class ExternalFlight:
     reached : tuple of int
         MISSION_ITEM_REACHED seqs in the order reported.
     finished : bool
-        The last item was reached (for a mission ending in LAND / RTL: was current, or
-        reached, and the vehicle disarmed after flying).
+        The last item was reached (for a mission ending in LAND / RTL: it was current, or
+        the item before it was reached, and the vehicle disarmed after flying).
     seconds : float
         Wall time from arming to the end.
     statustext : tuple of str
