@@ -366,7 +366,10 @@ def run(args) -> int:
     else:
         binary = Path(args.px4 or os.environ.get("PX4_SITL", ""))
     if not binary.is_file():
-        print("no SITL binary: pass --px4 (or set PX4_SITL) or --ardupilot", file=sys.stderr)
+        if firmware == "px4":
+            print("no PX4 SITL binary: pass --px4 or set PX4_SITL", file=sys.stderr)
+        else:
+            print(f"no ArduCopter SITL binary at --ardupilot {binary}", file=sys.stderr)
         return 2
     instance = args.instance
     if instance is None and firmware == "px4":

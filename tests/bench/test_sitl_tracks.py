@@ -58,6 +58,30 @@ def test_recorded_turn_tracks_hold_the_mission_the_script_builds(script):
         assert doc["params"]["MPC_XY_CRUISE"] == doc["speed_m_s"], path.name
 
 
+def test_recorded_arducopter_tracks_hold_the_mission_and_parameters_the_script_sets(script):
+    """ArduCopter ignores param2: the radius of a track is the WPNAV_RADIUS the script set
+    (cm), its speed WPNAV_SPEED; the mission is the PX4 one numbered for ArduPilot (home row
+    at seq 0)."""
+    files = sorted(TRACKS.glob("ardupilot_turns_*.json"))
+    assert files
+    lat0, lon0 = round(script.HOME[0] * 1e7), round(script.HOME[1] * 1e7)
+    for path in files:
+        doc = json.loads(path.read_text())
+        mission = script.enu_mission(
+            [tuple(p) for p in doc["corners_enu_m"]],
+            speed_m_s=doc["speed_m_s"],
+            radius_m=doc["acceptance_radius_m"],
+        ).for_upload("ardupilot")
+        rows = [
+            [i.seq, int(i.command), i.param1, i.param2, i.x - lat0, i.y - lon0, i.z]
+            for i in mission.items
+        ]
+        assert rows == doc["mission"], path.name
+        assert doc["params"]["WPNAV_SPEED"] == 100 * doc["speed_m_s"], path.name
+        assert doc["params"]["WPNAV_RADIUS"] == 100 * doc["acceptance_radius_m"], path.name
+        assert doc["finished"] and len(doc["load_average_before"]) == 3, path.name
+
+
 def test_without_a_binary_it_exits_2_and_says_why(tmp_path):
     proc = subprocess.run(
         [sys.executable, str(REPO / "bench" / "sitl_tracks.py"), "--px4", str(tmp_path / "px4")],
