@@ -83,7 +83,7 @@ def timed_run(argv: list[str], env: dict | None = None, cwd: Path = REPO
 
 _WARM = """
 import json, sys
-from mavlink_bridge import pipeline
+from missionctl import pipeline
 start, goal = (tuple(json.loads(a)) for a in sys.argv[2:4])
 scenario = pipeline.scenario_from_options(  # the options of command()
     map_path=sys.argv[1], start=start, goals=[goal], radius_m=1.0, safety_margin_m=1.5,

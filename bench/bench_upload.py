@@ -20,7 +20,8 @@ from pathlib import Path
 from _bridge_bench import make_mission, stored_matches
 from _results import RESULTS, write_results
 
-from mavlink_bridge import LoopbackAutopilot, connect, upload_mission
+from mavlink_bridge import connect, upload_mission
+from mavlink_bridge.loopback import LoopbackAutopilot
 
 PROFILES = ("px4", "ardupilot")
 

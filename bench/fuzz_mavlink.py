@@ -65,17 +65,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bridge_bench import make_mission, stored_matches, wait_idle
 from _results import RESULTS, write_results
 
-from mavlink_bridge import (
-    BridgeError,
-    LoopbackAutopilot,
-    SigningConfig,
-    TransferConfig,
-    VehicleTimings,
-    connect,
-    upload_mission,
-)
+from mavlink_bridge import BridgeError, SigningConfig, TransferConfig, connect, upload_mission
 from mavlink_bridge._mavlink import mavlink
-from mavlink_bridge._vehicle_link import signing_timestamp_now
+from mavlink_bridge.loopback import LoopbackAutopilot, VehicleTimings
+from mavlink_bridge.loopback.link import signing_timestamp_now
 from missions.items import MissionItem
 
 PROFILES = ("px4", "ardupilot")
@@ -423,7 +416,7 @@ def _ardupilot_stored_view(mission, vehicle_home_item):
 def _expected_store(profile: str, mission, vehicle: LoopbackAutopilot):
     if profile == "px4":
         return mission.for_firmware("px4").items
-    from mavlink_bridge._vehicle_transfer import home_item
+    from mavlink_bridge.loopback.transfer import home_item
 
     return _ardupilot_stored_view(mission, home_item(vehicle._vehicle.home()))
 

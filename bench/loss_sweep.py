@@ -36,17 +36,9 @@ from pathlib import Path
 from _bridge_bench import make_mission, percentile, stored_matches, wait_idle
 from _results import RESULTS, write_results
 
-from mavlink_bridge import (
-    BridgeError,
-    FaultSpec,
-    FaultyRelay,
-    LoopbackAutopilot,
-    TransferConfig,
-    VehicleTimings,
-    connect,
-    upload_mission,
-)
-from mavlink_bridge.loopback import ARDUPILOT_TIMINGS, PX4_TIMINGS
+from mavlink_bridge import BridgeError, TransferConfig, connect, upload_mission
+from mavlink_bridge.loopback import FaultSpec, FaultyRelay, LoopbackAutopilot, VehicleTimings
+from mavlink_bridge.loopback.autopilot import ARDUPILOT_TIMINGS, PX4_TIMINGS
 
 PROFILES = ("px4", "ardupilot")
 

@@ -169,8 +169,8 @@ def recorded_mission(doc: dict):
 def loopback_flight(doc: dict):
     """Fly the recorded mission through the loopback's simulated PX4 (`FlightSimulator`) with
     the recorded parameters; its `Trajectory` (20 Hz, a fake clock)."""
-    from mavlink_bridge._vehicle_transfer import WritableMissionStore
-    from mavlink_bridge.flight import FlightParams, FlightSimulator
+    from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator
+    from mavlink_bridge.loopback.transfer import WritableMissionStore
     from missions import HomePosition
 
     home = doc["home"]
@@ -204,7 +204,7 @@ def _loopback_corners(doc: dict) -> list[dict]:
 def _loopback_door_clearance(doc: dict) -> float:
     """Flown clearance of the recorded wall_door mission on the loopback's simulated PX4."""
     import planner
-    from mavlink_bridge.flight import trajectory_clearance
+    from mavlink_bridge.loopback.flight import trajectory_clearance
     from missions import GeoReference
 
     grid = planner.load_map(REPO / doc["map"], resolution_m=doc["resolution_m"])

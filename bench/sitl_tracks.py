@@ -252,7 +252,7 @@ def wall_door_plan(radius_m: float, margin_m: float):
     """The issue's wall_door plan (start 5,5, goal 55,20, 0.5 m cells), geo-referenced so that
     the start cell is the SITL's home; `PlanResult` of our own planner and mission builder."""
     import planner
-    from mavlink_bridge.pipeline import plan_scenario
+    from missionctl.pipeline import plan_scenario
     from missions import parse_scenario
 
     grid = planner.load_map(REPO / "tests/data/maps/wall_door.map", resolution_m=0.5)
@@ -524,7 +524,7 @@ def _wall_door_clearance(result, sent: Mission, flight: Flight) -> dict:
     """Planned and flown (from the first waypoint at altitude to the last) clearances."""
     import numpy as np
 
-    from mavlink_bridge.flight import Trajectory, trajectory_clearance
+    from mavlink_bridge.loopback.flight import Trajectory, trajectory_clearance
     from planner.clearance import polyline_clearance_m
 
     stamps = dict(flight.reached_at)

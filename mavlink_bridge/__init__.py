@@ -1,4 +1,4 @@
-"""MAVLink mission transfer (upload, download, clear, verify) and a loopback autopilot.
+"""The ground station: MAVLink mission transfer (upload, download, clear, verify).
 
 The public names below are imported on first use (PEP 562): ``missionctl plan`` and other
 users of the planning pipeline alone never load pymavlink, the link or the autopilot code,
@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 os.environ.setdefault("MAVLINK20", "1")
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
+    from mavlink_bridge._trajectory import Trajectory
     from mavlink_bridge.client import (
         DownloadResult,
         MissionClient,
@@ -58,17 +59,7 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
         WrongSystemError,
         mission_error_for,
     )
-    from mavlink_bridge.flight import (
-        FlightParams,
-        FlightSimulator,
-        Trajectory,
-        TrajectoryClearance,
-        trajectory_clearance,
-    )
     from mavlink_bridge.link import MavlinkLink, VehicleInfo, connect, parse_url
-    from mavlink_bridge.loopback import LinkCounters, LoopbackAutopilot, VehicleTimings
-    from mavlink_bridge.pipeline import DemoReport, PlanResult, plan_scenario, run_demo
-    from mavlink_bridge.relay import FaultSpec, FaultyRelay, RelayCounters
     from mavlink_bridge.signing import SigningConfig, key_from_passphrase, load_key
     from mavlink_bridge.transfer import (
         SetCurrentResult,
@@ -81,7 +72,6 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
         set_current_item,
         upload_items,
     )
-    from mavlink_bridge.vehicle import HeartbeatState, MissionStore, StationaryVehicle, VehicleModel
 
 # Submodule (of this package) -> the public names it provides.
 _EXPORTS: dict[str, tuple[str, ...]] = {
@@ -130,13 +120,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "WrongSystemError",
         "mission_error_for",
     ),
-    "flight": (
-        "FlightParams",
-        "FlightSimulator",
-        "Trajectory",
-        "TrajectoryClearance",
-        "trajectory_clearance",
-    ),
+    "_trajectory": ("Trajectory",),
     "home": (
         "DEFAULT_MAX_HOME_DISTANCE_M",
         "VehiclePosition",
@@ -148,22 +132,6 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "VehicleInfo",
         "connect",
         "parse_url",
-    ),
-    "loopback": (
-        "LinkCounters",
-        "LoopbackAutopilot",
-        "VehicleTimings",
-    ),
-    "pipeline": (
-        "DemoReport",
-        "PlanResult",
-        "plan_scenario",
-        "run_demo",
-    ),
-    "relay": (
-        "FaultSpec",
-        "FaultyRelay",
-        "RelayCounters",
     ),
     "signing": (
         "SigningConfig",
@@ -181,12 +149,6 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "set_current_item",
         "upload_items",
     ),
-    "vehicle": (
-        "HeartbeatState",
-        "MissionStore",
-        "StationaryVehicle",
-        "VehicleModel",
-    ),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
@@ -197,22 +159,14 @@ __all__ = [
     "CommandRejected",
     "Comparison",
     "ConnectionStringError",
-    "DemoReport",
     "Difference",
     "DownloadResult",
-    "FaultSpec",
-    "FaultyRelay",
     "FinalAckLost",
     "FlightCheckError",
-    "FlightParams",
-    "FlightSimulator",
-    "HeartbeatState",
     "InvalidMissionItem",
     "InvalidParamError",
     "InvalidSequenceError",
-    "LinkCounters",
     "LinkError",
-    "LoopbackAutopilot",
     "MavlinkLink",
     "MissionCancelledByVehicle",
     "MissionClient",
@@ -222,17 +176,12 @@ __all__ = [
     "MissionProtocolError",
     "MissionRejected",
     "MissionResultError",
-    "MissionStore",
-    "PlanResult",
-    "RelayCounters",
     "SetCurrentResult",
     "SigningConfig",
     "SigningError",
     "SigningKeyError",
-    "StationaryVehicle",
     "Target",
     "Trajectory",
-    "TrajectoryClearance",
     "TransferCancelled",
     "TransferConfig",
     "TransferResult",
@@ -243,10 +192,8 @@ __all__ = [
     "UploadResult",
     "VehicleDataError",
     "VehicleInfo",
-    "VehicleModel",
     "VehicleNotReady",
     "VehiclePosition",
-    "VehicleTimings",
     "VerificationError",
     "WrongSystemError",
     "check_plan_near_home",
@@ -260,11 +207,8 @@ __all__ = [
     "load_key",
     "mission_error_for",
     "parse_url",
-    "plan_scenario",
-    "run_demo",
     "set_current",
     "set_current_item",
-    "trajectory_clearance",
     "upload_items",
     "upload_mission",
     "vehicle_home",

@@ -1,6 +1,6 @@
 """The flown path of a simulated vehicle and its clearance against the real obstacles.
 
-Re-exported by `mavlink_bridge.flight`.
+Re-exported by `mavlink_bridge.loopback.flight`.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """``missionctl``: plan, upload, download, clear, simulate and demo from the command line.
 
 Thin by design: each subcommand parses its arguments, calls ONE function of
-`mavlink_bridge.pipeline`, and prints a human summary or one JSON object. Errors become one
+`missionctl.pipeline`, and prints a human summary or one JSON object. Errors become one
 line on stderr and an exit code:
 
 ====  ==================================================================================
@@ -450,7 +450,7 @@ def _noted_directory(args, path: Path) -> None:
 
 
 def _cmd_plan(args) -> int:
-    from mavlink_bridge import pipeline
+    from missionctl import pipeline
 
     overrides = {
         "map_path": args.map,
@@ -509,7 +509,7 @@ def _report_transfer(args, report) -> int:
 
 
 def _cmd_upload(args) -> int:
-    from mavlink_bridge import pipeline
+    from missionctl import pipeline
 
     console = args.console
     stages = console.stages("plan")
@@ -536,7 +536,7 @@ def _cmd_upload(args) -> int:
 
 
 def _cmd_download(args) -> int:
-    from mavlink_bridge import pipeline
+    from missionctl import pipeline
 
     _noted_directory(args, Path(args.out).parent)
     with args.console.progress("download") as progress, args.console.foreign_output():
@@ -545,7 +545,7 @@ def _cmd_download(args) -> int:
 
 
 def _cmd_clear(args) -> int:
-    from mavlink_bridge import pipeline
+    from missionctl import pipeline
 
     with args.console.foreign_output():
         report = pipeline.clear_vehicle(**_link_kwargs(args))
@@ -553,7 +553,7 @@ def _cmd_clear(args) -> int:
 
 
 def _cmd_sim(args) -> int:
-    from mavlink_bridge import pipeline
+    from missionctl import pipeline
 
     stop = threading.Event()
 
@@ -598,7 +598,7 @@ def _cmd_sim(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from mavlink_bridge import pipeline
+    from missionctl import pipeline
 
     scenario = pipeline.scenario_from_options(args.scenario, bundled_default=True)
     out_dir = Path(args.out) if args.out else Path.cwd() / "missionctl-demo" / scenario.name
@@ -628,7 +628,7 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_fly(args) -> int:
-    from mavlink_bridge import pipeline
+    from missionctl import pipeline
 
     params = dict(args.param) if args.param else None
     scenario = pipeline.scenario_from_options(args.scenario, bundled_default=False)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from mavlink_bridge import LoopbackAutopilot
+from mavlink_bridge.loopback import LoopbackAutopilot
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()

@@ -22,7 +22,7 @@ from mavlink_bridge.errors import (
 )
 from mavlink_bridge.link import connect
 from mavlink_bridge.loopback import LoopbackAutopilot
-from mavlink_bridge.relay import FaultyRelay
+from mavlink_bridge.loopback.relay import FaultyRelay
 from mavlink_bridge.signing import SigningConfig, key_from_passphrase
 from mavlink_bridge.transfer import TransferConfig
 from missions.items import MissionItem

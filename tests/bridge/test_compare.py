@@ -11,9 +11,9 @@ from builder_world import all_builder_missions
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mavlink_bridge._vehicle_storage import ardupilot_firmware_readback, px4_firmware_readback
 from mavlink_bridge.compare import compare_items, verify_items
 from mavlink_bridge.errors import VerificationError
+from mavlink_bridge.loopback.storage import ardupilot_firmware_readback, px4_firmware_readback
 from missions.items import MissionItem
 
 NAN = float("nan")
@@ -307,7 +307,7 @@ def _builder_missions():
 
 @pytest.mark.parametrize("vehicle", ["px4", "ardupilot"])
 def test_builder_missions_pass_against_the_firmware_storage_model(vehicle):
-    # The loopback's model (mavlink_bridge._vehicle_storage) is written separately from
+    # The loopback's model (mavlink_bridge.loopback.storage) is written separately from
     # compare's rules: a differential check over every item the builder emits.
     model = px4_firmware_readback if vehicle == "px4" else ardupilot_firmware_readback
     for mission in _builder_missions():

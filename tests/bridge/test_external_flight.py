@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 from gcs_fakes import FakeClock
 
-from mavlink_bridge import LoopbackAutopilot, MissionClient, connect
+from mavlink_bridge import MissionClient, connect
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.external_flight import fly_uploaded_mission
-from mavlink_bridge.flight import FlightParams, FlightSimulator
+from mavlink_bridge.loopback import LoopbackAutopilot
+from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator
 from missions import read_mission
 
 PLAN = Path(__file__).parents[1] / "data" / "sitl" / "warehouse.plan"

@@ -9,15 +9,15 @@ import numpy as np
 import pymap3d
 import pytest
 
-from mavlink_bridge._vehicle_transfer import WritableMissionStore
-from mavlink_bridge.flight import (
+from mavlink_bridge.loopback.flight import (
     ARDUCOPTER_MODES,
     PX4_MODES,
     FlightParams,
     FlightSimulator,
     Trajectory,
 )
-from mavlink_bridge.vehicle import MAV_MODE_FLAG_SAFETY_ARMED, VehicleModel
+from mavlink_bridge.loopback.transfer import WritableMissionStore
+from mavlink_bridge.loopback.vehicle import MAV_MODE_FLAG_SAFETY_ARMED, VehicleModel
 from missions.items import Command, Frame, MissionItem
 from missions.mission import HomePosition
 
@@ -342,7 +342,7 @@ def test_flight_params_reject_nonsense(bad):
 
 
 def test_trajectory_clearance_is_measured_against_the_uninflated_obstacle_squares():
-    from mavlink_bridge.flight import trajectory_clearance
+    from mavlink_bridge.loopback.flight import trajectory_clearance
     from missions.georef import GeoReference
     from planner import OccupancyGrid
 
@@ -371,7 +371,7 @@ def test_trajectory_clearance_is_measured_against_the_uninflated_obstacle_square
 
 
 def test_simulated_flight_over_a_map_keeps_its_measured_clearance():
-    from mavlink_bridge.flight import trajectory_clearance
+    from mavlink_bridge.loopback.flight import trajectory_clearance
     from missions.georef import GeoReference
     from planner import OccupancyGrid
 

@@ -9,7 +9,7 @@ import pytest
 from loopback_helpers import fence_polygon, rally_points, waypoints
 
 from mavlink_bridge.loopback import LoopbackAutopilot
-from mavlink_bridge.vehicle import StationaryVehicle
+from mavlink_bridge.loopback.vehicle import StationaryVehicle
 from missions.items import MissionItem
 from missions.mission import HomePosition
 

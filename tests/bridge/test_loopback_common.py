@@ -12,7 +12,12 @@ from loopback_helpers import RawGcs, waypoints
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.loopback import LoopbackAutopilot
-from mavlink_bridge.vehicle import HeartbeatState, MissionStore, StationaryVehicle, VehicleModel
+from mavlink_bridge.loopback.vehicle import (
+    HeartbeatState,
+    MissionStore,
+    StationaryVehicle,
+    VehicleModel,
+)
 
 PROFILES = ("px4", "ardupilot")
 ACCEPTED, NO_SPACE = 0, 4

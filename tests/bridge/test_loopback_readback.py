@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from mavlink_bridge import connect, upload_mission
-from mavlink_bridge._vehicle_storage import ardupilot_firmware_readback, px4_firmware_readback
 from mavlink_bridge.loopback import LoopbackAutopilot
+from mavlink_bridge.loopback.storage import ardupilot_firmware_readback, px4_firmware_readback
 from missions.items import MissionItem
 from missions.mission import HomePosition, Mission
 

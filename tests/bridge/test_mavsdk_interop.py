@@ -19,7 +19,7 @@ from mavsdk.plugins.mission_raw import MissionRaw
 
 from mavlink_bridge import connect, download_mission, upload_mission
 from mavlink_bridge.loopback import LoopbackAutopilot
-from mavlink_bridge.vehicle import StationaryVehicle
+from mavlink_bridge.loopback.vehicle import StationaryVehicle
 from missions.items import MissionItem
 from missions.mission import HomePosition, Mission
 

@@ -1,4 +1,4 @@
-"""`mavlink_bridge.pipeline` pieces that the CLI tests do not pin down directly."""
+"""`missionctl.pipeline` pieces that the CLI tests do not pin down directly."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mavlink_bridge._demo import max_deviation_m
 from mavlink_bridge.errors import BridgeValueError
-from mavlink_bridge.pipeline import (
+from missionctl._demo import max_deviation_m
+from missionctl.pipeline import (
     SimulatorOptions,
     plan_scenario,
     scenario_from_options,
@@ -74,9 +74,9 @@ def test_plan_without_an_output_directory_writes_nothing(tmp_path: Path, monkeyp
 
 
 def test_an_upload_report_lists_what_the_lossy_link_rules_did():
-    from mavlink_bridge._transfers import _link_events
     from mavlink_bridge.client import UploadResult
     from mavlink_bridge.transfer import TransferResult
+    from missionctl._transfers import _link_events
     from missions.mission import Mission
 
     result = UploadResult(

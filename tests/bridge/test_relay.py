@@ -13,7 +13,7 @@ from loopback_helpers import waypoints
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.loopback import LoopbackAutopilot, VehicleTimings
-from mavlink_bridge.relay import FaultSpec, FaultyRelay
+from mavlink_bridge.loopback.relay import FaultSpec, FaultyRelay
 
 
 class Endpoints:
@@ -218,7 +218,7 @@ def test_relay_process_mode_forwards_a_heartbeat(raw_gcs):
     repo = Path(__file__).resolve().parents[2]
     with LoopbackAutopilot("px4") as vehicle:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "mavlink_bridge.relay", "--listen", "127.0.0.1:0",
+            [sys.executable, "-m", "mavlink_bridge.loopback.relay", "--listen", "127.0.0.1:0",
              "--forward", f"127.0.0.1:{vehicle.port}", "--dup", "0.1", "--seed", "3"],
             stdout=subprocess.PIPE, text=True, cwd=repo,
             env=dict(os.environ, PYTHONPATH=str(repo), MAVLINK20="1"),

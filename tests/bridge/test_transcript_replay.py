@@ -18,13 +18,9 @@ import pytest
 from replay_vehicle import ReplayVehicle, exchanges
 from transcript import Recorder, Transcript
 
-from mavlink_bridge import (
-    LoopbackAutopilot,
-    MissionClient,
-    MissionRejected,
-    connect,
-)
+from mavlink_bridge import MissionClient, MissionRejected, connect
 from mavlink_bridge._mavlink import mavlink
+from mavlink_bridge.loopback import LoopbackAutopilot
 from missions import MissionItem, MissionType, read_mission
 
 DATA = Path(__file__).parents[1] / "data"
@@ -279,7 +275,7 @@ def test_a_downloaded_plan_file_carries_the_real_vehicles_home(firmware, tmp_pat
     the file's plannedHomePosition comes from HOME_POSITION, not [0, 0, 0]."""
     import json
 
-    from mavlink_bridge.pipeline import download_to_file
+    from missionctl.pipeline import download_to_file
 
     transcript = load(firmware, "download")
     homes = [  # what the vehicle answered MAV_CMD_REQUEST_MESSAGE(HOME_POSITION) with

@@ -20,8 +20,9 @@ sys.path.insert(0, str(REPO / "bench"))
 
 import fuzz_mavlink as fm  # noqa: E402
 
-from mavlink_bridge import LoopbackAutopilot, SigningConfig, connect, upload_mission  # noqa: E402
+from mavlink_bridge import SigningConfig, connect, upload_mission  # noqa: E402
 from mavlink_bridge._mavlink import mavlink  # noqa: E402
+from mavlink_bridge.loopback import LoopbackAutopilot  # noqa: E402
 
 
 def _rejected(vehicle) -> int:

@@ -11,7 +11,9 @@ from pathlib import Path
 import pytest
 
 import missions.formats._common as common
-from mavlink_bridge import LoopbackAutopilot, WrongSystemError, pipeline
+from mavlink_bridge import WrongSystemError
+from mavlink_bridge.loopback import LoopbackAutopilot
+from missionctl import pipeline
 from missionctl.cli import main
 from missions import (
     HomePosition,

@@ -20,12 +20,13 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 
 # Run `main(argv)` in a fresh interpreter, then report the exit code, the top-level packages
-# and the mavlink_bridge modules that are loaded.
+# and the mavlink_bridge and missionctl modules that are loaded.
 _PROBE = """
 import json, os, sys
 from missionctl.cli import main
 code = main(json.loads(sys.argv[1])) if len(sys.argv) > 1 else None
-loaded = sorted(m for m in sys.modules if "." not in m or m.startswith("mavlink_bridge."))
+loaded = sorted(m for m in sys.modules
+                if "." not in m or m.startswith(("mavlink_bridge.", "missionctl.")))
 threads = len(os.listdir("/proc/self/task"))  # Linux: one entry per OS thread
 print(json.dumps({"code": code, "loaded": loaded, "threads": threads}))
 """
@@ -100,9 +101,11 @@ def test_plan_without_figure_loads_neither_pymavlink_nor_matplotlib(map_file, tm
     assert {"planner", "missions", "numba"} <= loaded
     assert not loaded & {"pymavlink", "matplotlib", "mavsdk"}
     # Only the planning half of the pipeline: no link, client, loopback or transfers.
-    bridge = {m for m in loaded if m.startswith("mavlink_bridge.")}
-    assert bridge == {"mavlink_bridge.pipeline", "mavlink_bridge._plan_files",
-                      "mavlink_bridge._output_set"}
+    assert "mavlink_bridge" not in loaded
+    application = {m for m in loaded if m.startswith("missionctl.")}
+    assert application - {"missionctl.cli", "missionctl._console", "missionctl._dash_values",
+                          "missionctl._help"} == {"missionctl.pipeline", "missionctl._plan_files",
+                                                  "missionctl._output_set"}
 
 
 def test_plan_runs_on_one_thread_unless_the_user_asks_for_blas_threads(map_file, tmp_path):
@@ -146,7 +149,7 @@ def test_upload_still_loads_the_link_and_maps_its_errors(map_file, tmp_path):
 
 def test_every_public_name_of_the_lazy_packages_resolves():
     import mavlink_bridge
-    import mavlink_bridge.pipeline as pipeline
+    import missionctl.pipeline as pipeline
 
     for package in (mavlink_bridge, pipeline):
         for name in package.__all__:
@@ -165,7 +168,7 @@ def test_every_public_name_of_the_lazy_packages_resolves():
     assert mavlink_bridge.upload_mission is upload_mission
     assert mavlink_bridge.BridgeError is BridgeError
     # Submodules stay reachable as attributes, as with the former eager imports.
-    assert mavlink_bridge.loopback.LoopbackAutopilot is mavlink_bridge.LoopbackAutopilot
+    assert mavlink_bridge.client.MissionClient is mavlink_bridge.MissionClient
 
 
 def test_importing_mavlink_bridge_still_chooses_mavlink_2():

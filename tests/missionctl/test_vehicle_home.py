@@ -17,7 +17,7 @@ import pytest
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.loopback import LoopbackAutopilot
-from mavlink_bridge.vehicle import StationaryVehicle
+from mavlink_bridge.loopback.vehicle import StationaryVehicle
 from missionctl.cli import main
 from missions import HomePosition, Mission, MissionItem, write_mission
 from missions.items import MissionType

@@ -14,8 +14,8 @@ import shapely
 
 from mavlink_bridge import connect, download_mission, upload_mission
 from mavlink_bridge.loopback import LoopbackAutopilot
-from mavlink_bridge.pipeline import plan_scenario
 from missionctl.cli import main
+from missionctl.pipeline import plan_scenario
 from missions import ScenarioError, load_scenario, parse_scenario
 from missions.items import Command, MissionType
 from missions.scenario import DroneSettings, Scenario, resolve_scenario

@@ -2,7 +2,7 @@
 
 The vehicle's own GLOBAL_POSITION_INT reports (20 Hz) are the trajectory; its clearance is
 measured exactly against the real (uninflated) obstacle squares of the map
-(`mavlink_bridge.flight.trajectory_clearance`), and must be at least the drone radius.
+(`mavlink_bridge.loopback.flight.trajectory_clearance`), and must be at least the drone radius.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 
 from mavlink_bridge import MissionClient
 from mavlink_bridge.external_flight import fly_uploaded_mission
-from mavlink_bridge.flight import trajectory_clearance
+from mavlink_bridge.loopback.flight import trajectory_clearance
 from missions import Command, load_scenario, read_mission
 
 pytestmark = pytest.mark.sitl
@@ -26,7 +26,7 @@ PLAN = REPO / "tests" / "data" / "sitl" / "warehouse.plan"  # `missionctl plan w
 def world():
     """The warehouse map and geo-reference the plan was made on."""
     import planner
-    from mavlink_bridge._plan_files import georef_for
+    from missionctl._plan_files import georef_for
 
     scenario = load_scenario(REPO / "sim_configs" / "warehouse.yaml")
     grid = planner.load_map(scenario.map_path, resolution_m=scenario.resolution_m)

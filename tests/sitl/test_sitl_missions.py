@@ -13,13 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from mavlink_bridge import (
-    FaultyRelay,
-    MissionClient,
-    MissionRejected,
-    TransferConfig,
-)
+from mavlink_bridge import MissionClient, MissionRejected, TransferConfig
 from mavlink_bridge._mavlink import mavlink
+from mavlink_bridge.loopback import FaultyRelay
 from missions import Frame, MissionItem, MissionType, read_mission
 
 pytestmark = pytest.mark.sitl

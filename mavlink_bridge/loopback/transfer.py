@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 from typing import ClassVar
 
 from mavlink_bridge._mavlink import GLOBAL_FRAMES, item_from_message, mavlink
-from mavlink_bridge.vehicle import MissionStore
+from mavlink_bridge.loopback.vehicle import MissionStore
 from missions.items import MissionItem
 
 __all__ = [

@@ -1,6 +1,6 @@
 """A loopback autopilot with a simulated flight, behind a fault relay when asked (``sim``).
 
-Part of `mavlink_bridge.pipeline`; see there.
+Part of `missionctl.pipeline`; see there.
 """
 
 from __future__ import annotations
@@ -12,13 +12,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import planner
-from mavlink_bridge._plan_files import load_scenario_map
 from mavlink_bridge.errors import (
     BridgeValueError,
     LinkError,
 )
-from mavlink_bridge.flight import FlightParams, FlightSimulator
+from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator
 from mavlink_bridge.signing import load_key
+from missionctl._plan_files import load_scenario_map
 from missions import (
     HomePosition,
 )
@@ -30,7 +30,7 @@ from missions.scenario import (
 )
 
 if TYPE_CHECKING:
-    from mavlink_bridge.relay import FaultyRelay
+    from mavlink_bridge.loopback.relay import FaultyRelay
 
 # ---------------------------------------------------------------------------------------------
 # The simulated vehicle
@@ -169,7 +169,7 @@ class SimulatedVehicle:
         try:
             self.autopilot.start()
             if self._faults:
-                from mavlink_bridge.relay import FaultyRelay
+                from mavlink_bridge.loopback.relay import FaultyRelay
 
                 relay = FaultyRelay(
                     listen=f"{host}:{port}",

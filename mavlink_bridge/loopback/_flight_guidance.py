@@ -1,6 +1,6 @@
 """Guidance and point-mass dynamics of the simulated multicopter, without any mission logic.
 
-`mavlink_bridge.flight.FlightSimulator` decides what to fly (the item, the phase, when an item
+`loopback.flight.FlightSimulator` decides what to fly (the item, the phase, when an item
 is reached); the functions here decide how: the velocity that tracks a segment and brakes for
 the next corner, the speed allowed through a corner, and one integration step of a point mass
 with a first-order velocity loop and acceleration, speed and climb limits. Positions and
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from mavlink_bridge.flight import FlightParams
+    from mavlink_bridge.loopback.flight import FlightParams
 
 VELOCITY_TAU_S = 0.25  # time constant of the simulated velocity loop
 

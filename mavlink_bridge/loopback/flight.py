@@ -1,6 +1,6 @@
 """A simulated multicopter that flies the mission stored in the loopback autopilot.
 
-`FlightSimulator` implements `mavlink_bridge.vehicle.VehicleModel`: plug it into a
+`FlightSimulator` implements `mavlink_bridge.loopback.vehicle.VehicleModel`: plug it into a
 `LoopbackAutopilot` and a ground station can arm it (``MAV_CMD_COMPONENT_ARM_DISARM``), start
 the mission (``MAV_CMD_MISSION_START``, or a mode change to PX4 AUTO.MISSION / ArduCopter AUTO)
 and watch it fly: ``GLOBAL_POSITION_INT``, ``MISSION_CURRENT``, ``MISSION_ITEM_REACHED``,
@@ -13,7 +13,7 @@ before each corner so that the turn stays inside the acceptance radius. It switc
 waypoint once inside the acceptance radius, as PX4 multicopters do (``param2`` when > 0.01 m,
 else ``NAV_ACC_RAD``); the ``ardupilot`` profile ignores ``param2`` and uses a
 ``WPNAV_RADIUS``-like parameter, and holds integer seconds, as ArduCopter does.
-The guidance and point-mass dynamics live in `mavlink_bridge._flight_guidance`; this module
+The guidance and point-mass dynamics live in `mavlink_bridge.loopback._flight_guidance`; this module
 is the vehicle: commands, modes, mission sequencing and telemetry.
 
 Simplifications, on purpose: no wind, sensor noise, battery or failsafes; no auto-disarm
@@ -40,7 +40,9 @@ from enum import Enum
 import numpy as np
 import pymap3d
 
-from mavlink_bridge._flight_guidance import (
+from mavlink_bridge._mavlink import mavlink
+from mavlink_bridge._trajectory import Trajectory, TrajectoryClearance, trajectory_clearance
+from mavlink_bridge.loopback._flight_guidance import (
     NavTarget,
     at_xy,
     corner_speed,
@@ -49,9 +51,7 @@ from mavlink_bridge._flight_guidance import (
     track_velocity,
     vertical_speed,
 )
-from mavlink_bridge._mavlink import mavlink
-from mavlink_bridge._trajectory import Trajectory, TrajectoryClearance, trajectory_clearance
-from mavlink_bridge.vehicle import (
+from mavlink_bridge.loopback.vehicle import (
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_MODE_FLAG_SAFETY_ARMED,
     MAV_STATE_ACTIVE,
@@ -227,7 +227,7 @@ class FlightSimulator:
 
     Examples
     --------
-    >>> from mavlink_bridge.vehicle import MissionStore
+    >>> from mavlink_bridge.loopback.vehicle import MissionStore
     >>> sim = FlightSimulator(home=HomePosition(lat_deg=47.0, lon_deg=8.0))
     >>> sim.on_command(400, (1, 0, 0, 0, 0, 0, 0), MissionStore())  # arm
     0

@@ -23,17 +23,17 @@ import importlib
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
-    from mavlink_bridge._demo import DemoReport, run_demo
-    from mavlink_bridge._fly import FlyReport, fly_scenario
-    from mavlink_bridge._plan_files import (
+    from missionctl._demo import DemoReport, run_demo
+    from missionctl._fly import FlyReport, fly_scenario
+    from missionctl._plan_files import (
         ModeComparison,
         PlanResult,
         compare_mode,
         plan_scenario,
         scenario_from_options,
     )
-    from mavlink_bridge._sim_vehicle import SimulatorOptions, run_simulator, split_listen
-    from mavlink_bridge._transfers import (
+    from missionctl._sim_vehicle import SimulatorOptions, run_simulator, split_listen
+    from missionctl._transfers import (
         TransferReport,
         clear_vehicle,
         download_to_file,
@@ -81,7 +81,7 @@ def __getattr__(name: str):
     module = _MODULE_OF.get(name)
     if module is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"mavlink_bridge.{module}"), name)
+    value = getattr(importlib.import_module(f"missionctl.{module}"), name)
     globals()[name] = value  # later lookups are plain module attributes
     return value
 

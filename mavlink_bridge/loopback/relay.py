@@ -11,7 +11,7 @@ released after the next one (reordering), duplicated and delayed, each with its 
 per direction, drawn from a seeded RNG per direction so runs are reproducible. One thread, one
 ``select`` loop. Run standalone in front of a SITL::
 
-    python -m mavlink_bridge.relay --listen 127.0.0.1:14551 --forward 127.0.0.1:14550 \\
+    python -m mavlink_bridge.loopback.relay --listen 127.0.0.1:14551 --forward 127.0.0.1:14550 \\
         --loss 0.2 --dup 0.05 --reorder 0.05 --seed 1
 
 The GCS side behaves like a "udpin" endpoint (replies go to the last GCS address heard from);
@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 
-from mavlink_bridge._process import run_until_signalled
+from mavlink_bridge.loopback._process import run_until_signalled
 
 __all__ = ["FaultSpec", "FaultyRelay", "RelayCounters", "main"]
 
@@ -352,7 +352,7 @@ def _parse_address(text: str) -> tuple[str, int]:
 def main(argv: list[str] | None = None) -> int:
     """Run a relay until SIGINT / SIGTERM; prints ``relaying <listen port> -> <forward>``."""
     parser = argparse.ArgumentParser(
-        prog="python -m mavlink_bridge.relay", description=__doc__.splitlines()[0]
+        prog="python -m mavlink_bridge.loopback.relay", description=__doc__.splitlines()[0]
     )
     parser.add_argument("--listen", default="127.0.0.1:14551")
     parser.add_argument("--forward", default="127.0.0.1:14550")

@@ -1,9 +1,9 @@
 """A loopback autopilot: a PX4- or ArduPilot-like vehicle on a real 127.0.0.1 socket.
 
 It speaks the vehicle side of the MAVLink mission protocol exactly as the profile's firmware
-does (see `mavlink_bridge._vehicle_transfer`), sends HEARTBEATs, answers commands, signs and
+does (see `mavlink_bridge.loopback.transfer`), sends HEARTBEATs, answers commands, signs and
 checks signatures, and hands everything that is not the mission protocol to a pluggable
-`~mavlink_bridge.vehicle.VehicleModel`. Ground stations, MAVSDK, QGroundControl and
+`~mavlink_bridge.loopback.vehicle.VehicleModel`. Ground stations, MAVSDK, QGroundControl and
 MAVProxy can all connect to it, so uploads are tested without hardware::
 
     with LoopbackAutopilot(profile="px4") as vehicle:
@@ -30,13 +30,14 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from mavlink_bridge._mavlink import mavlink
-from mavlink_bridge._process import run_until_signalled
-from mavlink_bridge._vehicle_link import LinkCounters, PacketGate, signing_timestamp_now
-from mavlink_bridge._vehicle_storage import (
+from mavlink_bridge.errors import SigningError
+from mavlink_bridge.loopback._process import run_until_signalled
+from mavlink_bridge.loopback.link import LinkCounters, PacketGate, signing_timestamp_now
+from mavlink_bridge.loopback.storage import (
     ardupilot_firmware_readback,
     px4_firmware_readback,
 )
-from mavlink_bridge._vehicle_transfer import (
+from mavlink_bridge.loopback.transfer import (
     ARDUPILOT_TIMINGS,
     PX4_TIMINGS,
     ArduPilotMissionServer,
@@ -44,9 +45,8 @@ from mavlink_bridge._vehicle_transfer import (
     VehicleTimings,
     WritableMissionStore,
 )
-from mavlink_bridge.errors import SigningError
+from mavlink_bridge.loopback.vehicle import MissionStore, StationaryVehicle, VehicleModel
 from mavlink_bridge.signing import load_key
-from mavlink_bridge.vehicle import MissionStore, StationaryVehicle, VehicleModel
 from missions.items import MissionItem
 
 __all__ = [
@@ -162,7 +162,7 @@ class LoopbackAutopilot:
         What a download returns. ``"documented"`` (default): PX4 returns items exactly as
         uploaded; ArduPilot applies the changes the project reference documents (frame 6 -> 3,
         NaN -> 0.0, autocontinue 1, home at 0). ``"firmware"``: the per-command storage of the
-        real firmware (`mavlink_bridge._vehicle_storage`): PX4 drops unused params, wraps yaw
+        real firmware (`mavlink_bridge.loopback.storage`): PX4 drops unused params, wraps yaw
         and answers in the ``_INT`` frames; ArduCopter keeps only what its 15-byte commands
         hold (integer hold time, centimetre altitudes, ...). Use it to prove a GCS's
         verification tolerates real vehicles.

@@ -1,6 +1,6 @@
 """Plan, upload, verify, fly and check in one process (the ``demo`` subcommand).
 
-Part of `mavlink_bridge.pipeline`; see there.
+Part of `missionctl.pipeline`; see there.
 """
 
 from __future__ import annotations
@@ -15,7 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from mavlink_bridge._mavlink import mavlink
-from mavlink_bridge._plan_files import (
+from mavlink_bridge.client import upload_mission
+from mavlink_bridge.errors import (
+    CommandRejected,
+    FlightCheckError,
+    TransferTimeout,
+)
+from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator, trajectory_clearance
+from mavlink_bridge.signing import load_key
+from missionctl._plan_files import (
     ModeComparison,
     PlanResult,
     compare_mode,
@@ -23,16 +31,8 @@ from mavlink_bridge._plan_files import (
     finite_or_none,
     plan_scenario,
 )
-from mavlink_bridge._sim_vehicle import SimulatedVehicle, fault_kwargs
-from mavlink_bridge._transfers import open_link
-from mavlink_bridge.client import upload_mission
-from mavlink_bridge.errors import (
-    CommandRejected,
-    FlightCheckError,
-    TransferTimeout,
-)
-from mavlink_bridge.flight import FlightParams, FlightSimulator, trajectory_clearance
-from mavlink_bridge.signing import load_key
+from missionctl._sim_vehicle import SimulatedVehicle, fault_kwargs
+from missionctl._transfers import open_link
 from missions import (
     Mission,
 )

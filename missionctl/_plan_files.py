@@ -1,6 +1,6 @@
 """Scenario -> inflated grid -> JPS legs -> mission -> files (the ``plan`` subcommand).
 
-Part of `mavlink_bridge.pipeline`; see there.
+Part of `missionctl.pipeline`; see there.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 import planner
-from mavlink_bridge._output_set import OutputSet, output_directory
+from missionctl._output_set import OutputSet, output_directory
 from missions import (
     FlightSettings,
     GeoReference,
@@ -426,7 +426,7 @@ def georef_for(scenario: Scenario, grid: planner.OccupancyGrid) -> GeoReference:
 
 def ensure_dir(path: Path) -> Path:
     """The output directory `path`, created with its parents if missing (see
-    `mavlink_bridge._output_set.output_directory`)."""
+    `missionctl._output_set.output_directory`)."""
     return output_directory(path)[0]
 
 

@@ -1,6 +1,6 @@
 """Plan a scenario and fly it on an external vehicle (``missionctl fly``).
 
-Part of `mavlink_bridge.pipeline`. The vehicle is whatever answers at the connection string: a
+Part of `missionctl.pipeline`. The vehicle is whatever answers at the connection string: a
 real PX4 / ArduPilot SITL or an aircraft. The plan is uploaded (verified by readback), flown
 with `mavlink_bridge.external_flight.fly_uploaded_mission`, and the vehicle's own
 GLOBAL_POSITION_INT track is measured against the map's real obstacles.
@@ -12,12 +12,12 @@ import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
-from mavlink_bridge._plan_files import PlanResult, plan_scenario
-from mavlink_bridge._transfers import open_link
 from mavlink_bridge.client import MissionClient
 from mavlink_bridge.errors import FlightCheckError
 from mavlink_bridge.external_flight import ExternalFlight, fly_uploaded_mission
-from mavlink_bridge.flight import trajectory_clearance
+from mavlink_bridge.loopback.flight import trajectory_clearance
+from missionctl._plan_files import PlanResult, plan_scenario
+from missionctl._transfers import open_link
 from missions.items import Command
 from missions.scenario import Scenario
 

@@ -1,7 +1,7 @@
 """Mission transfers from files and scenarios (the ``upload`` / ``download`` / ``clear``
 subcommands).
 
-Part of `mavlink_bridge.pipeline`; see there.
+Part of `missionctl.pipeline`; see there.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from mavlink_bridge._plan_files import ensure_dir, plan_scenario
 from mavlink_bridge.client import MissionClient, clear_mission, download_mission, upload_mission
 from mavlink_bridge.home import (
     DEFAULT_MAX_HOME_DISTANCE_M,
@@ -22,6 +21,7 @@ from mavlink_bridge.home import (
 )
 from mavlink_bridge.link import connect
 from mavlink_bridge.signing import SigningConfig, load_key
+from missionctl._plan_files import ensure_dir, plan_scenario
 from missions import (
     FORMATS,
     MissionFileError,
