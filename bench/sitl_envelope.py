@@ -204,7 +204,7 @@ def _loopback_corners(doc: dict) -> list[dict]:
 def _loopback_door_clearance(doc: dict) -> float:
     """Flown clearance of the recorded wall_door mission on the loopback's simulated PX4."""
     import planner
-    from mavlink_bridge.loopback.flight import trajectory_clearance
+    from missionctl.pipeline import trajectory_clearance
     from missions import GeoReference
 
     grid = planner.load_map(REPO / doc["map"], resolution_m=doc["resolution_m"])

@@ -524,7 +524,8 @@ def _wall_door_clearance(result, sent: Mission, flight: Flight) -> dict:
     """Planned and flown (from the first waypoint at altitude to the last) clearances."""
     import numpy as np
 
-    from mavlink_bridge.loopback.flight import Trajectory, trajectory_clearance
+    from mavlink_bridge._trajectory import Trajectory
+    from missionctl.pipeline import trajectory_clearance
     from planner.clearance import polyline_clearance_m
 
     stamps = dict(flight.reached_at)

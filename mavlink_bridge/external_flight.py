@@ -4,7 +4,7 @@
 GLOBAL_POSITION_INT at 20 Hz (``MAV_CMD_SET_MESSAGE_INTERVAL``), arms, starts the mission the way
 each firmware wants it, and records the vehicle's own position reports until the last item is
 reached and the vehicle has landed and disarmed (or the time is up). The result's `Trajectory`
-is measured against the map with `mavlink_bridge.loopback.flight.trajectory_clearance`.
+is measured against the map with `missionctl.pipeline.trajectory_clearance`.
 
 - PX4: arm (retried while the preflight checks still refuse, e.g. the EKF has no position yet),
   then ``MAV_CMD_MISSION_START``; the mission's NAV_TAKEOFF takes it up.

@@ -21,8 +21,9 @@ from mavlink_bridge.errors import (
     FlightCheckError,
     TransferTimeout,
 )
-from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator, trajectory_clearance
+from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator
 from mavlink_bridge.signing import load_key
+from missionctl._flight_check import trajectory_clearance
 from missionctl._plan_files import (
     ModeComparison,
     PlanResult,

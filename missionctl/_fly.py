@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from mavlink_bridge.client import MissionClient
 from mavlink_bridge.errors import FlightCheckError
 from mavlink_bridge.external_flight import ExternalFlight, fly_uploaded_mission
-from mavlink_bridge.loopback.flight import trajectory_clearance
+from missionctl._flight_check import trajectory_clearance
 from missionctl._plan_files import PlanResult, plan_scenario
 from missionctl._transfers import open_link
 from missions.items import Command

@@ -21,7 +21,7 @@ from mavlink_bridge.home import (
 )
 from mavlink_bridge.link import connect
 from mavlink_bridge.signing import SigningConfig, load_key
-from missionctl._plan_files import ensure_dir, plan_scenario
+from missionctl._output_set import output_directory
 from missions import (
     FORMATS,
     MissionFileError,
@@ -194,6 +194,9 @@ def upload_file(
     scenario_file = _scenario_file(path)
     if scenario_file is not None:
         scenario = load_scenario(scenario_file)
+        # Only a scenario needs the planner (numba, scipy): a mission file is sent without it.
+        from missionctl._plan_files import plan_scenario
+
         mission = plan_scenario(scenario, None, on_stage=on_stage).mission
         link = scenario.link
         connect = connect or link.connect
@@ -335,7 +338,7 @@ def download_to_file(
     if out.is_dir():
         raise MissionFileError("is a directory; --out takes a file here", path=str(out))
     # The same rule as every --out: a missing directory is created, with its parents.
-    ensure_dir(out.parent if str(out.parent) else Path("."))
+    output_directory(out.parent if str(out.parent) else Path("."))
     with open_link(connect, signing_key=signing_key, timeout_s=timeout_s or 10.0,
                     target_system=target_system, baud=baud) as link:
         result = download_mission(link, _MISSION_TYPES, progress=progress)

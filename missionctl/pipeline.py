@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
     from missionctl._demo import DemoReport, run_demo
+    from missionctl._flight_check import TrajectoryClearance, trajectory_clearance
     from missionctl._fly import FlyReport, fly_scenario
     from missionctl._plan_files import (
         ModeComparison,
@@ -44,6 +45,7 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
 # three modules bring pymavlink, the link and the loopback autopilot with them.
 _EXPORTS: dict[str, tuple[str, ...]] = {
     "_demo": ("DemoReport", "run_demo"),
+    "_flight_check": ("TrajectoryClearance", "trajectory_clearance"),
     "_fly": ("FlyReport", "fly_scenario"),
     "_plan_files": (
         "ModeComparison",
@@ -63,6 +65,7 @@ __all__ = [
     "ModeComparison",
     "PlanResult",
     "SimulatorOptions",
+    "TrajectoryClearance",
     "TransferReport",
     "clear_vehicle",
     "compare_mode",
@@ -73,6 +76,7 @@ __all__ = [
     "run_simulator",
     "scenario_from_options",
     "split_listen",
+    "trajectory_clearance",
     "upload_file",
 ]
 

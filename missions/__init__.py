@@ -1,6 +1,16 @@
-"""Geo-referenced waypoint missions and the files PX4 / ArduPilot users exchange."""
+"""Geo-referenced waypoint missions and the files PX4 / ArduPilot users exchange.
 
-from missions.builder import END_ACTIONS, FENCE_MODES, FlightSettings, build_mission, plan_legs
+The mission model, the file formats, the geofence and the scenarios import nothing of the
+planner. The GridPath -> Mission builder (`build_mission`, `plan_legs`, `FlightSettings`,
+`END_ACTIONS`, `FENCE_MODES`; module `missions.builder`) does, so it is imported on first use
+(PEP 562): reading, writing or uploading a mission file never loads the planner or numba.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from missions.errors import (
     GeoReferenceError,
     MissionError,
@@ -43,6 +53,11 @@ from missions.scenario import (
     resolve_scenario,
     scenario_schema,
 )
+
+if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
+    from missions.builder import END_ACTIONS, FENCE_MODES, FlightSettings, build_mission, plan_legs
+
+_BUILDER_NAMES = ("END_ACTIONS", "FENCE_MODES", "FlightSettings", "build_mission", "plan_legs")
 
 __all__ = [
     "DEFAULT_SCENARIO",
@@ -91,3 +106,15 @@ __all__ = [
     "to_item",
     "write_mission",
 ]
+
+
+def __getattr__(name: str):
+    if name in _BUILDER_NAMES:
+        value = getattr(importlib.import_module("missions.builder"), name)
+        globals()[name] = value  # later lookups are plain module attributes
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -21,12 +21,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
     from mavlink_bridge.loopback.autopilot import LinkCounters, LoopbackAutopilot, VehicleTimings
-    from mavlink_bridge.loopback.flight import (
-        FlightParams,
-        FlightSimulator,
-        TrajectoryClearance,
-        trajectory_clearance,
-    )
+    from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator
     from mavlink_bridge.loopback.relay import FaultSpec, FaultyRelay, RelayCounters
     from mavlink_bridge.loopback.vehicle import (
         HeartbeatState,
@@ -37,7 +32,7 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
 
 _EXPORTS: dict[str, tuple[str, ...]] = {
     "autopilot": ("LinkCounters", "LoopbackAutopilot", "VehicleTimings"),
-    "flight": ("FlightParams", "FlightSimulator", "TrajectoryClearance", "trajectory_clearance"),
+    "flight": ("FlightParams", "FlightSimulator"),
     "relay": ("FaultSpec", "FaultyRelay", "RelayCounters"),
     "vehicle": ("HeartbeatState", "MissionStore", "StationaryVehicle", "VehicleModel"),
 }
@@ -54,10 +49,8 @@ __all__ = [
     "MissionStore",
     "RelayCounters",
     "StationaryVehicle",
-    "TrajectoryClearance",
     "VehicleModel",
     "VehicleTimings",
-    "trajectory_clearance",
 ]
 
 

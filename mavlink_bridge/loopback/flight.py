@@ -41,7 +41,7 @@ import numpy as np
 import pymap3d
 
 from mavlink_bridge._mavlink import mavlink
-from mavlink_bridge._trajectory import Trajectory, TrajectoryClearance, trajectory_clearance
+from mavlink_bridge._trajectory import Trajectory
 from mavlink_bridge.loopback._flight_guidance import (
     NavTarget,
     at_xy,
@@ -68,9 +68,7 @@ __all__ = [
     "FlightParams",
     "FlightSimulator",
     "Trajectory",
-    "TrajectoryClearance",
     "px4_custom_mode",
-    "trajectory_clearance",
 ]
 
 # MAV_CMD / MAV_RESULT values the model handles (pymavlink names them; spelled here so the

@@ -342,7 +342,7 @@ def test_flight_params_reject_nonsense(bad):
 
 
 def test_trajectory_clearance_is_measured_against_the_uninflated_obstacle_squares():
-    from mavlink_bridge.loopback.flight import trajectory_clearance
+    from missionctl.pipeline import trajectory_clearance
     from missions.georef import GeoReference
     from planner import OccupancyGrid
 
@@ -371,7 +371,7 @@ def test_trajectory_clearance_is_measured_against_the_uninflated_obstacle_square
 
 
 def test_simulated_flight_over_a_map_keeps_its_measured_clearance():
-    from mavlink_bridge.loopback.flight import trajectory_clearance
+    from missionctl.pipeline import trajectory_clearance
     from missions.georef import GeoReference
     from planner import OccupancyGrid
 

@@ -180,3 +180,25 @@ def test_importing_mavlink_bridge_still_chooses_mavlink_2():
                           cwd=REPO, env=env, timeout=60, check=False)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "2.0"
+
+
+def test_uploading_a_mission_file_loads_no_planner_numba_scipy_matplotlib_or_shapely(tmp_path):
+    # A real upload and readback to a loopback autopilot (in this process); the uploading
+    # process is fresh and reports what it loaded. Sending a file needs the mission model, the
+    # file reader and the ground station, nothing of the planner (README "Architecture").
+    from mavlink_bridge.loopback import LoopbackAutopilot
+    from missions import HomePosition, Mission, MissionItem, write_mission
+
+    home = HomePosition(lat_deg=47.3977, lon_deg=8.5456, alt_amsl_m=488.0)
+    items = tuple(MissionItem(seq=i, command=16, frame=3, x=473977000 + 100 * i, y=85456000,
+                              z=10.0, autocontinue=1) for i in range(3))
+    plan = tmp_path / "three.plan"
+    write_mission(Mission(items=items, planned_home=home), plan)
+    with LoopbackAutopilot(profile="px4") as vehicle:
+        code, loaded, output = probe("upload", str(plan), "--connect", vehicle.address, "-q")
+        assert code == 0, output
+        assert len(vehicle.stored(0)) == 3  # it did upload
+    assert {"pymavlink", "missions", "mavlink_bridge.client"} <= loaded
+    heavy = {"planner", "numba", "llvmlite", "scipy", "matplotlib", "shapely", "mavsdk"}
+    assert not loaded & heavy
+    assert not any(m.startswith("mavlink_bridge.loopback") for m in loaded)

@@ -2,7 +2,7 @@
 
 The vehicle's own GLOBAL_POSITION_INT reports (20 Hz) are the trajectory; its clearance is
 measured exactly against the real (uninflated) obstacle squares of the map
-(`mavlink_bridge.loopback.flight.trajectory_clearance`), and must be at least the drone radius.
+(`missionctl.pipeline.trajectory_clearance`), and must be at least the drone radius.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 
 from mavlink_bridge import MissionClient
 from mavlink_bridge.external_flight import fly_uploaded_mission
-from mavlink_bridge.loopback.flight import trajectory_clearance
+from missionctl.pipeline import trajectory_clearance
 from missions import Command, load_scenario, read_mission
 
 pytestmark = pytest.mark.sitl
