@@ -36,6 +36,7 @@ from mavlink_bridge.errors import (
     mission_result_name,
     mission_type_name,
 )
+from missions.firmware import PROFILES
 from missions.items import MissionItem, MissionType
 
 _UPLOAD_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "STATUSTEXT"})
@@ -120,6 +121,7 @@ def upload_items(
 def _upload(s: Session, items, count: int, mission_type: int, config: TransferConfig, report,
             firmware: str | None) -> TransferResult:
     target, clock = s.target, s.clock
+    fw = PROFILES.get(firmware) if firmware is not None else None
     count_message = mavlink.MAVLink_mission_count_message(
         target.system, target.component, count, mission_type
     )
@@ -254,7 +256,8 @@ def _upload(s: Session, items, count: int, mission_type: int, config: TransferCo
         if result == INVALID_SEQUENCE and in_items:
             # ArduPilot's answer to a duplicated item; the transfer goes on (see module doc).
             continue
-        if result == ERROR and sends_after_last >= 1 and firmware == "ardupilot":
+        if result == ERROR and sends_after_last >= 1 and fw is not None \
+                and fw.stray_item_answered_error:
             # ArduPilot answers an item outside an upload with ERROR: this is the answer to an
             # item we sent after the last one (our timeout resend, or the answer to a duplicated
             # or late request), so its upload has ended and its final ACCEPTED was lost (or it
@@ -274,7 +277,7 @@ def _upload(s: Session, items, count: int, mission_type: int, config: TransferCo
         if result == NO_SPACE and not in_items and count > 0:
             match = s.wait_text(CAPACITY_TEXT, since=count_sent_at)
             capacity = int(match.group(1)) if match else None
-            if capacity or (capacity is None and firmware != "ardupilot"):
+            if capacity or (capacity is None and (fw is None or fw.no_space_means_full)):
                 raise MissionNoSpace(
                     mission_type=mission_type, capacity=capacity, count=count
                 ) from None

@@ -28,15 +28,11 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 
 from mavlink_bridge.errors import BridgeError, FinalAckLost, TransferTimeout, mission_type_name
-from missions.items import MissionItem, MissionType
+from missions.firmware import PROFILES
+from missions.items import MissionItem
 
 __all__ = ["Recovery", "stores_as_received"]
 
-# Parts each firmware stores item by item as they arrive (not atomically).
-_STORED_AS_RECEIVED = {
-    "ardupilot": frozenset({int(MissionType.MISSION), int(MissionType.RALLY)}),
-    "px4": frozenset(),
-}
 
 PREVIOUS_RESTORED = "previous (restored)"
 PREVIOUS_KEPT = "previous (never changed)"
@@ -46,7 +42,8 @@ UNKNOWN = "unknown"
 
 def stores_as_received(firmware: str, mission_type: int) -> bool:
     """Whether `firmware` overwrites the stored `mission_type` items while an upload runs."""
-    return int(mission_type) in _STORED_AS_RECEIVED.get(firmware, frozenset())
+    profile = PROFILES.get(firmware)
+    return profile is not None and int(mission_type) in profile.stores_as_received
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -51,6 +51,7 @@ from mavlink_bridge.transfer import (
     upload_items,
     wait_until_quiet,
 )
+from missions.firmware import profile_of
 from missions.items import MissionItem, MissionType
 from missions.mission import FIRMWARES, HomePosition, Mission
 
@@ -519,7 +520,7 @@ class MissionClient:
             got[int(kind)] = result.items
         items = got.get(MissionType.MISSION, ())
         home = None
-        if self.firmware == "ardupilot" and items and (items[0].x or items[0].y):
+        if profile_of(self.firmware).home_row and items and (items[0].x or items[0].y):
             home = HomePosition(
                 lat_deg=items[0].x / 1e7, lon_deg=items[0].y / 1e7, alt_amsl_m=items[0].z
             )
@@ -596,7 +597,8 @@ def upload_parts(
         if kind not in kinds:
             continue
         items = plan.items_of_type(kind)
-        if kind == MissionType.MISSION and plan.firmware == "ardupilot" and not items:
+        home_row = profile_of(plan.firmware).home_row
+        if kind == MissionType.MISSION and home_row and not items:
             items = (plan.home_placeholder(),)
         parts.append((int(kind), items))
     return parts

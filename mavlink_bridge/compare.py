@@ -10,7 +10,8 @@ A readback is never bit-identical on a real autopilot. What may legitimately dif
   ``format_mavlink_mission_item``), ArduPilot with the float one (3 for 6): both mean the same.
 - ``current`` reflects the vehicle's current item, not the upload; it is not compared.
 - Storage. Each firmware keeps only some fields of each command; what it keeps, and how, is
-  read off its source per command and mission type (`mavlink_bridge._readback_rules`):
+  read off its source per command and mission type (the firmware profile,
+  `missions.firmware`):
 
   - PX4 (``mavlink_mission.cpp``): a global-frame item keeps only the params the navigator
     uses (NAV_WAYPOINT p1, p2, p4; TAKEOFF p4; LAND p2, p4; LOITER_UNLIM p3, p4; fence p1),
@@ -44,9 +45,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mavlink_bridge import _readback_rules as _rules
 from mavlink_bridge.errors import VerificationError, mission_type_name
-from missions.items import Frame, MissionItem, MissionType
+from missions.firmware import PROFILES, STORAGE, FirmwareProfile, stored_param
+from missions.items import Command, Frame, MissionItem, MissionType
 
 __all__ = ["Comparison", "Difference", "compare_items", "verify_items"]
 
@@ -61,7 +62,6 @@ _SAME_FRAME = {
 }
 
 _YAW_TOLERANCE_DEG = 1e-3  # float32 radians <-> degrees round trip is ~2e-5 deg
-_ARDUPILOT_ALT_TOLERANCE_M = 0.01  # Location.alt is int32 centimetres, assigned by truncation
 _POSITIONAL_FRAMES = frozenset(_SAME_FRAME)
 
 
@@ -120,6 +120,14 @@ def _same_f32(sent: float, read: float) -> bool:
     return (math.isnan(a) and math.isnan(b)) or a == b
 
 
+def _command_name(command: int) -> str:
+    """``NAV_WAYPOINT`` for 16; the number for a command this project does not name."""
+    try:
+        return Command(command).name
+    except ValueError:
+        return f"command {command}"
+
+
 def _degE7_float32_slack(value_degE7: int) -> int:
     # Half a float32 step at this magnitude of degrees, in degE7, plus one for the rounding
     # of the float back to an integer.
@@ -132,99 +140,110 @@ def _param_difference(
     index: int,
     sent: float,
     read: float,
-    firmware: str | None,
+    fw: FirmwareProfile | None,
     mission_type: int,
 ) -> tuple[bool, str]:
     """(tolerated, reason) for a param that differs after float32 rounding."""
+    if fw is None:
+        return False, ""
     command = sent_item.command
     positional = sent_item.frame in _POSITIONAL_FRAMES
-    rule = _rules.param_rule(firmware, mission_type, command, positional)
-    who = _rules.firmware_label(firmware or "")
-    name = _rules.command_name(command)
-    if firmware == "ardupilot" and math.isnan(sent) and read == 0.0:
+    rule = fw.param_rule(mission_type, command, positional)
+    who = fw.label
+    name = _command_name(command)
+    if fw.nan_params_refused and math.isnan(sent) and read == 0.0:
         # Seen on a real ArduCopter SITL (V4.7.0-dev) for every NaN param, whatever the
         # per-command rule derived from the source says (e.g. LAND p4 -> +1): a NaN means
         # "unset", so reading 0 cannot hide a changed value.
-        return True, "ArduPilot returns NaN params as 0.0"
+        return True, f"{who} returns NaN params as 0.0"
     if rule is not None:
         how = rule.get(index)
         if how is None:
             if read == 0.0:
                 return True, f"{who} does not store param{index} of {name} (reads back 0)"
             return False, ""
-        expected = _rules.stored_param(how, sent)
+        expected = stored_param(how, sent)
         if how == "yaw":
             if math.isfinite(expected) and math.isfinite(read):
                 delta = (expected - read + 180.0) % 360.0 - 180.0
                 if abs(delta) <= _YAW_TOLERANCE_DEG:
-                    return True, f"{who} stores {name} param{index} {_rules.describe(how)}"
+                    return True, f"{who} stores {name} param{index} {STORAGE[how]}"
             return False, ""
         if how != "f" and _same_f32(expected, read):
-            return True, f"{who} stores {name} param{index} {_rules.describe(how)}"
+            return True, f"{who} stores {name} param{index} {STORAGE[how]}"
         return False, ""
     return False, ""
 
 
-def _autocontinue_difference(read: int, firmware, mission_type) -> tuple[bool, str]:
-    if firmware == "px4":
-        # send_mission_item re-reads a fence point from mission_fence_point_s (no autocontinue
-        # field) into a zeroed mission_item_s. Seen on PX4 v1.15.2 SITL (transcript).
-        if int(mission_type) == MissionType.FENCE:
-            return read == 0, "PX4 reads fence points back with autocontinue 0"
+def _autocontinue_difference(read: int, fw: FirmwareProfile | None,
+                             mission_type) -> tuple[bool, str]:
+    # PX4 re-reads a fence point from mission_fence_point_s (no autocontinue field) into a
+    # zeroed mission_item_s (seen on PX4 v1.15.2 SITL); ArduPilot's mission_cmd_to_mavlink_int
+    # sets autocontinue = 1, its fence and rally get_item fill a zeroed MISSION_ITEM_INT.
+    if fw is None:
         return False, ""
-    if firmware != "ardupilot":
+    stored = fw.autocontinue_readback.get(int(mission_type))
+    if stored is None:
         return False, ""
     if int(mission_type) == MissionType.MISSION:
-        # mission_cmd_to_mavlink_int sets autocontinue = 1; AP_Mission does not store it.
-        return read == 1, "ArduPilot always reads back autocontinue 1"
-    # Fence and rally get_item fill a zeroed MISSION_ITEM_INT and never set autocontinue.
-    return read == 0, "ArduPilot reads fence and rally items back with autocontinue 0"
+        return read == stored, f"{fw.label} always reads back autocontinue {stored}"
+    both = fw.autocontinue_readback.get(1) == fw.autocontinue_readback.get(2)
+    kind = "fence and rally items" if both else {1: "fence points", 2: "rally points"}[
+        int(mission_type)]
+    return read == stored, f"{fw.label} reads {kind} back with autocontinue {stored}"
 
 
-def _frame_difference(a: MissionItem, b: MissionItem, firmware, mission_type) -> tuple[bool, str]:
+def _frame_difference(a: MissionItem, b: MissionItem, fw: FirmwareProfile | None,
+                      mission_type) -> tuple[bool, str]:
     """(tolerated, reason) for a frame that differs."""
     if _SAME_FRAME.get(a.frame) == b.frame:
         return True, "same frame, float vs int encoding"
-    name = _rules.command_name(a.command)
-    if firmware == "ardupilot":
-        keeps = _rules.ardupilot_keeps_location(mission_type, a.command)
+    if fw is None:
+        return False, ""
+    name = _command_name(a.command)
+    if fw.location_commands is not None:
+        keeps = fw.keeps_location(mission_type, a.command)
         if keeps is False and b.frame == Frame.GLOBAL:
-            return True, f"ArduPilot stores no frame for {name} (not a location): reads back 0"
+            return True, f"{fw.label} stores no frame for {name} (not a location): reads back 0"
         if keeps and a.frame == Frame.MISSION and b.frame == Frame.GLOBAL:
-            return True, f"ArduPilot stores a frame MISSION {name} as GLOBAL (absolute altitude)"
-        fence = int(mission_type) == MissionType.FENCE
-        if fence and a.frame in _POSITIONAL_FRAMES and b.frame == Frame.GLOBAL:
-            return True, "ArduPilot fence items come back in frame GLOBAL (altitude unused)"
-    px4_fence = firmware == "px4" and int(mission_type) == MissionType.FENCE
-    if px4_fence and a.frame in _POSITIONAL_FRAMES and b.frame in (Frame.GLOBAL, 5):
-        return True, "PX4 re-reads fence points without an altitude reference: GLOBAL(_INT)"
+            return True, (f"{fw.label} stores a frame MISSION {name} as GLOBAL "
+                          "(absolute altitude)")
+    fence = int(mission_type) == MissionType.FENCE
+    if fence and a.frame in _POSITIONAL_FRAMES and b.frame in fw.fence_readback_frames:
+        return True, (f"{fw.label} re-reads fence points without an altitude reference: "
+                      "GLOBAL(_INT)")
     return False, ""
 
 
 def _coordinate_difference(
-    a: MissionItem, name: str, sent: float, read: float, firmware, mission_type
+    a: MissionItem, name: str, sent: float, read: float, fw: FirmwareProfile | None,
+    mission_type,
 ) -> tuple[bool, str]:
     """(tolerated, reason) for an x / y / z that the firmware changed by its storage."""
-    cmd = _rules.command_name(a.command)
-    if firmware == "ardupilot":
+    if fw is None:
+        return False, ""
+    cmd = _command_name(a.command)
+    who = fw.label
+    if fw.location_commands is not None:
         mission = int(mission_type) == MissionType.MISSION
-        keeps = _rules.ardupilot_keeps_location(mission_type, a.command)
+        keeps = fw.keeps_location(mission_type, a.command)
         if keeps is False and read == 0:
-            return True, f"ArduPilot does not store {name} of {cmd} (not a location): reads 0"
+            return True, f"{who} does not store {name} of {cmd} (not a location): reads 0"
         if name == "z":
-            if mission and keeps is not False:
-                close = abs(_f32(sent) - read) <= _ARDUPILOT_ALT_TOLERANCE_M + 1e-6 * abs(sent)
+            step = fw.mission_alt_step_m
+            if mission and keeps is not False and step is not None:
+                close = abs(_f32(sent) - read) <= step + 1e-6 * abs(sent)
                 if close:
-                    return True, "ArduPilot stores altitude in centimetres"
+                    return True, f"{who} stores altitude in centimetres"
             if int(mission_type) == MissionType.FENCE and read == 0.0:
-                return True, "ArduPilot fence items carry no altitude (z reads back 0)"
-            rally = int(mission_type) == MissionType.RALLY
+                return True, f"{who} fence items carry no altitude (z reads back 0)"
+            rally = int(mission_type) == MissionType.RALLY and fw.rally_alt_whole_m
             if rally and math.isfinite(sent) and read == float(math.trunc(_f32(sent))):
-                return True, "ArduPilot stores rally altitude in whole metres (int16)"
+                return True, f"{who} stores rally altitude in whole metres (int16)"
     # PX4 keeps x / y of a frame MISSION item in mission_item_s params[4..5], floats.
-    px4_float = firmware == "px4" and a.frame == Frame.MISSION and name in ("x", "y")
-    if px4_float and read == round(_f32(sent)):
-        return True, f"PX4 stores {name} of a frame MISSION item as float32"
+    as_float = fw.mission_frame_xy_float and a.frame == Frame.MISSION and name in ("x", "y")
+    if as_float and read == round(_f32(sent)):
+        return True, f"{who} stores {name} of a frame MISSION item as float32"
     return False, ""
 
 
@@ -274,7 +293,8 @@ def compare_items(
 
     if len(sent) != len(read):
         add(None, "count", len(sent), len(read), False)
-    skip_home = firmware == "ardupilot" and int(mission_type) == MissionType.MISSION
+    fw = PROFILES.get(firmware) if firmware is not None else None
+    skip_home = fw is not None and fw.home_row and int(mission_type) == MissionType.MISSION
     for a, b in zip(sent, read, strict=False):  # count checked above
         seq = a.seq
         if b.seq != a.seq:
@@ -283,20 +303,21 @@ def compare_items(
         if skip_home and seq == 0:
             # ArduPilot overwrites seq 0 with its real home; the placeholder is not kept.
             if a != b:
-                add(seq, "home", (a.x, a.y, a.z), (b.x, b.y, b.z), True, "ArduPilot home")
+                who = fw.label if fw else ""
+                add(seq, "home", (a.x, a.y, a.z), (b.x, b.y, b.z), True, f"{who} home")
             continue
         if a.command != b.command:
             add(seq, "command", a.command, b.command, False)
         if a.mission_type != b.mission_type:
             add(seq, "mission_type", a.mission_type, b.mission_type, False)
         if a.frame != b.frame:
-            add(seq, "frame", a.frame, b.frame, *_frame_difference(a, b, firmware, mission_type))
+            add(seq, "frame", a.frame, b.frame, *_frame_difference(a, b, fw, mission_type))
         if a.autocontinue != b.autocontinue:
             add(seq, "autocontinue", a.autocontinue, b.autocontinue,
-                *_autocontinue_difference(b.autocontinue, firmware, mission_type))  # fmt: skip
+                *_autocontinue_difference(b.autocontinue, fw, mission_type))  # fmt: skip
         for index, (pa, pb) in enumerate(zip(a.params, b.params, strict=True), start=1):
             if not _same_f32(pa, pb):
-                tolerated, reason = _param_difference(a, index, pa, pb, firmware, mission_type)
+                tolerated, reason = _param_difference(a, index, pa, pb, fw, mission_type)
                 add(seq, f"param{index}", pa, pb, tolerated, reason)
         slack = 0
         for name in ("x", "y"):
@@ -304,12 +325,12 @@ def compare_items(
             if seq in float_items:
                 slack = _degE7_float32_slack(va) if a.frame in _POSITIONAL_FRAMES else 1
             if abs(va - vb) > slack:
-                add(seq, name, va, vb, *_coordinate_difference(a, name, va, vb, firmware,
+                add(seq, name, va, vb, *_coordinate_difference(a, name, va, vb, fw,
                                                                mission_type))  # fmt: skip
             elif va != vb:
                 add(seq, name, va, vb, True, "float32 coordinates of a MISSION_ITEM reply")
         if not _same_f32(a.z, b.z):
-            tolerated, reason = _coordinate_difference(a, "z", a.z, b.z, firmware, mission_type)
+            tolerated, reason = _coordinate_difference(a, "z", a.z, b.z, fw, mission_type)
             if not tolerated and seq in float_items:
                 tolerated = abs(_f32(a.z) - b.z) <= 1e-6 * max(1.0, abs(a.z))
                 reason = "float32 MISSION_ITEM"

@@ -26,13 +26,13 @@ import numpy as np
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._trajectory import Trajectory
 from mavlink_bridge.errors import CommandRejected, LinkError, TransferTimeout
+from missions.firmware import profile_of
 from missions.items import Command
 from missions.mission import Mission
 
 __all__ = ["ExternalFlight", "fly_uploaded_mission"]
 
 _ACCEPTED = (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS)
-_ARDUCOPTER_GUIDED, _ARDUCOPTER_AUTO = 4, 3
 _EARTH_RADIUS_M = 6378137.0
 
 
@@ -241,9 +241,11 @@ def fly_uploaded_mission(
     for name, value in (params or {}).items():
         flight.set_param(name, value)
     arm = (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-    if firmware == "ardupilot":
+    profile = profile_of(firmware)
+    if not profile.takes_off_in_auto:  # ArduCopter: GUIDED, arm, take off, then AUTO
         flight.command_until_accepted(
-            mavlink.MAV_CMD_DO_SET_MODE, 1.0, _ARDUCOPTER_GUIDED, limit_s=ready_timeout_s
+            mavlink.MAV_CMD_DO_SET_MODE, 1.0, profile.custom_modes["guided"],
+            limit_s=ready_timeout_s,
         )
         flight.command_until_accepted(*arm, limit_s=ready_timeout_s)
         started = clock()
@@ -255,7 +257,7 @@ def fly_uploaded_mission(
         while flight.relative_alt_m < 0.9 * altitude and clock() < deadline:
             flight.pump(0.2)
         flight.command_until_accepted(
-            mavlink.MAV_CMD_DO_SET_MODE, 1.0, _ARDUCOPTER_AUTO, limit_s=10.0
+            mavlink.MAV_CMD_DO_SET_MODE, 1.0, profile.custom_modes["auto"], limit_s=10.0
         )
     else:
         flight.command_until_accepted(*arm, limit_s=ready_timeout_s)

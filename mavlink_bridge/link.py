@@ -35,19 +35,17 @@ from mavlink_bridge.errors import (
 )
 from mavlink_bridge.signing import SigningConfig, apply_signing
 from mavlink_bridge.transfer import Target
+from missions.firmware import by_autopilot
 
 __all__ = ["MavlinkLink", "VehicleInfo", "connect", "firmware_for_autopilot", "parse_url"]
 
 _NETWORK = re.compile(r"^(udpin|udpout|udp|udpbcast|tcp|tcpin):(\[[0-9a-fA-F:]+\]|[\w.-]+):(\d+)$")
-_AUTOPILOT_FIRMWARE = {
-    mavlink.MAV_AUTOPILOT_PX4: "px4",
-    mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ardupilot",
-}
 
 
 def firmware_for_autopilot(autopilot: int) -> str | None:
     """``"px4"`` / ``"ardupilot"`` for a HEARTBEAT.autopilot value (12 / 3), else None."""
-    return _AUTOPILOT_FIRMWARE.get(int(autopilot))
+    profile = by_autopilot(int(autopilot))
+    return None if profile is None else profile.name
 
 
 def parse_url(url: str) -> tuple[str, str, int | None]:

@@ -18,6 +18,7 @@ from mavlink_bridge.external_flight import ExternalFlight, fly_uploaded_mission
 from missionctl._flight_check import trajectory_clearance
 from missionctl._plan_files import PlanResult, plan_scenario
 from missionctl._transfers import open_link
+from missions.firmware import ARDUPILOT, profile_of
 from missions.items import Command
 from missions.scenario import Scenario
 
@@ -122,7 +123,7 @@ def fly_scenario(
         upload = client.upload(plan.mission, progress=progress)
         sent = plan.mission.for_upload(firmware)
         chosen = dict(params) if params is not None else (
-            ardupilot_params(plan) if firmware == "ardupilot" else {}
+            ardupilot_params(plan) if profile_of(firmware) is ARDUPILOT else {}
         )
         flight = fly_uploaded_mission(
             link, sent, firmware=firmware, params=chosen, flight_timeout_s=flight_timeout_s

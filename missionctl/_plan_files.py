@@ -27,6 +27,8 @@ from missions import (
     plan_legs,
     write_mission,
 )
+from missions.firmware import profile_of
+from missions.formats import write_atomic
 from missions.items import Command
 from missions.scenario import (
     DroneSettings,
@@ -661,7 +663,7 @@ def _hold_at_final_goal(mission: Mission, hold_s: float) -> Mission:
     """The scenario's hold applies at every goal; the builder holds at intermediate ones."""
     items = list(mission.items)
     waypoints = [i for i, item in enumerate(items) if item.command == Command.NAV_WAYPOINT
-                 and not (mission.firmware == "ardupilot" and i == 0)]
+                 and not (profile_of(mission.firmware).home_row and i == 0)]
     if not waypoints:
         return mission
     last = waypoints[-1]
@@ -694,10 +696,12 @@ def draw_plan(inflated, path, out_png: Path, scenario: Scenario, *, trajectory_x
         if site is not None:
             from missions.site.figure import plot_site_plan
 
-            plot_site_plan(site, inflated, path, out_png, title=title, trajectory_xy=trajectory_xy)
+            write_atomic(out_png, lambda fh: plot_site_plan(
+                site, inflated, path, fh, title=title, trajectory_xy=trajectory_xy))
             return out_png
-        plot_plan(inflated, path, out_png, title=title, trajectory=trajectory_xy, goals=goals,
-                  lowest_clearance=lowest)
+        write_atomic(out_png, lambda fh: plot_plan(
+            inflated, path, fh, title=title, trajectory=trajectory_xy, goals=goals,
+            lowest_clearance=lowest))
     except OSError as exc:
         raise MissionFileError(f"cannot write the figure: {exc.strerror or exc}",
                                path=str(out_png)) from exc

@@ -22,6 +22,7 @@ from missionctl._plan_files import load_scenario_map
 from missions import (
     HomePosition,
 )
+from missions.firmware import PX4
 from missions.scenario import (
     Scenario,
     is_site_map,
@@ -72,7 +73,7 @@ class SimulatorOptions:
             values[name] = mine if mine is not None else (
                 getattr(link, name) if link is not None else default
             )
-        profile = self.profile or (from_file.profile if from_file is not None else "px4")
+        profile = self.profile or (from_file.profile if from_file is not None else PX4.name)
         return replace(self, profile=profile, **values)
 
     @property

@@ -28,6 +28,7 @@ from missions import (
     read_mission,
     write_mission,
 )
+from missions.firmware import PX4, profile_of
 from missions.scenario import (
     ScenarioError,
     load_scenario,
@@ -273,7 +274,8 @@ def _replace_notes(replaces: tuple[int, ...], result) -> list[str]:
         _type_name(t.mission_type)
         for t in sorted(result.transfers, key=lambda t: t.mission_type)
         if not result.mission.items_of_type(t.mission_type)
-        or (t.mission_type == 0 and result.firmware == "ardupilot" and t.count <= 1)
+        or (t.mission_type == 0 and profile_of(result.firmware).cleared_mission_downloads_home
+            and t.count <= 1)
     ]
     if not cleared:
         return []
@@ -374,7 +376,7 @@ def clear_vehicle(
     with open_link(connect, signing_key=signing_key, timeout_s=timeout_s or 10.0,
                     target_system=target_system, baud=baud) as link:
         firmware = link.vehicle.firmware if link.vehicle is not None else None
-        result = clear_mission(link, 255, firmware=firmware or "px4")
+        result = clear_mission(link, 255, firmware=firmware or PX4.name)
     return TransferReport(
         operation="clear",
         url=connect,

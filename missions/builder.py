@@ -27,6 +27,7 @@ import numpy as np
 import planner
 from missions._clearance import corner_slack_m
 from missions.errors import MissionValueError
+from missions.firmware import profile_of
 from missions.geofence import build_geofence
 from missions.georef import GeoReference
 from missions.mission import FIRMWARES, HomePosition, Mission
@@ -268,7 +269,7 @@ def build_mission(
         # ArduPilot's AP_Mission::sanity_check_params refuses a NaN param4 on LOITER_UNLIM
         # (MAV_MISSION_INVALID_PARAM4) and does not store the yaw anyway: write 0 there.
         # PX4 keeps NaN, which means "keep the current heading".
-        loiter_yaw = 0.0 if settings.firmware == "ardupilot" else None
+        loiter_yaw = 0.0 if profile_of(settings.firmware).nan_params_refused else None
         actions.append(
             LoiterUnlimited(
                 lat_deg=goal_lat,
@@ -291,9 +292,9 @@ def build_mission(
     )
 
     # Notes name items as the vehicle will number them (ArduPilot: home at seq 0).
-    seq_shift = 1 if settings.firmware == "ardupilot" else 0
+    seq_shift = profile_of(settings.firmware).first_real_seq
     notes += _radius_notes(slack, radii, settings, first_waypoint_seq + seq_shift)
-    if settings.firmware == "ardupilot":
+    if profile_of(settings.firmware).home_row:  # ArduPilot
         notes += _ardupilot_notes(slack, settings)
     fence: tuple = ()
     if settings.fence != "none":

@@ -16,11 +16,13 @@ import math
 from dataclasses import dataclass, replace
 
 from missions.errors import MissionValueError
+from missions.firmware import FIRMWARES as _FIRMWARES
+from missions.firmware import profile_of
 from missions.items import Command, Frame, MissionItem, MissionType
 
 __all__ = ["FIRMWARES", "HomePosition", "Mission"]
 
-FIRMWARES = ("px4", "ardupilot")
+FIRMWARES = _FIRMWARES  # ("px4", "ardupilot"), from missions.firmware
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -125,7 +127,7 @@ class Mission:
     @property
     def real_items(self) -> tuple[MissionItem, ...]:
         """The mission items without ArduPilot's home placeholder (seq as stored)."""
-        return self.items[1:] if self.firmware == "ardupilot" and self.items else self.items
+        return self.items[1:] if profile_of(self.firmware).home_row and self.items else self.items
 
     def home_placeholder(self) -> MissionItem:
         """The seq-0 item ArduPilot expects: NAV_WAYPOINT, frame GLOBAL, at the planned home."""
@@ -152,7 +154,7 @@ class Mission:
         if firmware == self.firmware:
             return self
         real = list(self.real_items)
-        if firmware == "ardupilot":
+        if profile_of(firmware).home_row:
             items = _renumber([self.home_placeholder(), *real])
         else:
             items = _renumber(real)
@@ -169,7 +171,7 @@ class Mission:
         upload. Fence and rally items do not pass that check and are kept as they are.
         """
         plan = self.for_firmware(firmware)
-        if firmware != "ardupilot" or not plan.items:
+        if not profile_of(firmware).nan_params_refused or not plan.items:
             return plan
         # items[0] is ArduPilot's home row, its own (a .waypoints file's) or the placeholder.
         items = plan.items[:1] + tuple(_ardupilot_params(item) for item in plan.items[1:])

@@ -141,3 +141,42 @@ def test_the_ground_station_imports_no_planner_no_application_and_no_vehicle():
 def test_the_loopback_vehicle_imports_neither_the_planner_nor_the_application():
     assert _violations("mavlink_bridge.loopback", ("planner", "missionctl")) == []
 
+
+
+# Firmware differences live in missions.firmware (one FirmwareProfile per autopilot). The
+# loopback's flight model still branches on its profile name: it is being reworked in parallel
+# (PX4 tracking envelope) and moves onto the profile's mode tables after that lands.
+FIRMWARE_NAMES = frozenset({"px4", "ardupilot"})
+FIRMWARE_COMPARISONS_ALLOWED = {"missions.firmware", "mavlink_bridge.loopback.flight"}
+
+
+def _firmware_name_comparisons(path: Path) -> list[int]:
+    lines = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if not isinstance(node, ast.Compare):
+            continue
+        operands = [node.left, *node.comparators]
+        constants = [c for o in operands
+                     for c in ([o] if not isinstance(o, ast.Tuple | ast.List | ast.Set)
+                               else o.elts)
+                     if isinstance(c, ast.Constant) and isinstance(c.value, str)]
+        if any(c.value.lower() in FIRMWARE_NAMES for c in constants):
+            lines.append(node.lineno)
+    return lines
+
+
+def test_nothing_outside_the_firmware_profile_compares_firmware_names():
+    found = {}
+    for package in PACKAGES:
+        for path in sorted((REPO / package).rglob("*.py")):
+            module = _module_name(path)
+            if module not in FIRMWARE_COMPARISONS_ALLOWED:
+                lines = _firmware_name_comparisons(path)
+                if lines:
+                    found[module] = lines
+    assert found == {}
+
+
+def test_the_firmware_name_scan_finds_a_comparison():
+    # The scan is not vacuous: the exempt flight model does compare names.
+    assert _firmware_name_comparisons(REPO / "mavlink_bridge" / "loopback" / "flight.py")

@@ -30,7 +30,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from mavlink_bridge._mavlink import mavlink
-from mavlink_bridge.errors import SigningError
+from mavlink_bridge.errors import BridgeValueError, SigningError
 from mavlink_bridge.loopback._process import run_until_signalled
 from mavlink_bridge.loopback.link import LinkCounters, PacketGate, signing_timestamp_now
 from mavlink_bridge.loopback.storage import (
@@ -47,6 +47,7 @@ from mavlink_bridge.loopback.transfer import (
 )
 from mavlink_bridge.loopback.vehicle import MissionStore, StationaryVehicle, VehicleModel
 from mavlink_bridge.signing import load_key
+from missions.firmware import FIRMWARES, PX4, profile_of
 from missions.items import MissionItem
 
 __all__ = [
@@ -60,7 +61,7 @@ __all__ = [
     "main",
 ]
 
-PROFILES = ("px4", "ardupilot")
+PROFILES = FIRMWARES  # ("px4", "ardupilot"): the firmware profiles of missions.firmware
 
 # Item limits per mission type (mission, fence, rally). PX4: dataman sizes of a typical build;
 # ArduPilot: a Pixhawk's storage (724 commands of 15 bytes), 70 fence points, 10 rally points.
@@ -69,7 +70,6 @@ DEFAULT_CAPACITY = {
     "ardupilot": {0: 724, 1: 70, 2: 10},
 }
 
-_AUTOPILOT = {"px4": mavlink.MAV_AUTOPILOT_PX4, "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
 _CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
     | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -79,9 +79,8 @@ _CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
 _CMD_DO_SET_MISSION_CURRENT = 224
-# Whether the firmware takes MAV_CMD_DO_SET_MISSION_CURRENT. PX4 v1.15.2 SITL answers it
-# COMMAND_ACK UNSUPPORTED (a GCS falls back to MISSION_SET_CURRENT); ArduPilot takes it.
-_SET_CURRENT_COMMAND = {"px4": False, "ardupilot": True}
+# Whether the firmware takes MAV_CMD_DO_SET_MISSION_CURRENT: the profile's
+# accepts_do_set_mission_current (PX4 v1.15.2 SITL answers COMMAND_ACK UNSUPPORTED).
 _CMD_DO_SET_MODE = 176
 _CMD_REQUEST_MESSAGE = 512
 _CMD_GET_HOME_POSITION = 410  # deprecated, still answered by both stacks
@@ -106,7 +105,7 @@ def _parse_listen(listen: str) -> tuple[str, str, int]:
             break
     host, sep, port_text = rest.rpartition(":")
     if not sep or not host or not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
-        raise ValueError(f"listen must be '[udp:|tcp:]host:port', got {listen!r}")
+        raise BridgeValueError(f"listen must be '[udp:|tcp:]host:port', got {listen!r}")
     return scheme, host, int(port_text)
 
 
@@ -189,24 +188,24 @@ class LoopbackAutopilot:
         readback: str = "documented",
     ) -> None:
         if readback not in ("documented", "firmware"):
-            raise ValueError(f"readback must be 'documented' or 'firmware', got {readback!r}")
+            raise BridgeValueError(f"readback must be 'documented' or 'firmware', got {readback!r}")
         self._firmware_readback = readback == "firmware"
         if profile not in PROFILES:
-            raise ValueError(f"profile must be one of {PROFILES}, got {profile!r}")
+            raise BridgeValueError(f"profile must be one of {PROFILES}, got {profile!r}")
         for name, value in (("system_id", system_id), ("component_id", component_id)):
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 255:
-                raise ValueError(f"{name} must be an int in [1, 255], got {value!r}")
+                raise BridgeValueError(f"{name} must be an int in [1, 255], got {value!r}")
         if signing_key is not None and (
             not isinstance(signing_key, (bytes, bytearray)) or len(signing_key) != 32
         ):
-            raise ValueError("signing_key must be 32 bytes")
+            raise BridgeValueError("signing_key must be 32 bytes")
         for name, rate in (("tick_hz", tick_hz), ("heartbeat_hz", heartbeat_hz)):
             if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
-                raise ValueError(f"{name} must be a positive number, got {rate!r}")
+                raise BridgeValueError(f"{name} must be a positive number, got {rate!r}")
         if not (isinstance(not_ready_s, (int, float)) and not_ready_s >= 0):
-            raise ValueError(f"not_ready_s must be >= 0, got {not_ready_s!r}")
+            raise BridgeValueError(f"not_ready_s must be >= 0, got {not_ready_s!r}")
         if udp_peers not in ("last", "all"):
-            raise ValueError(f"udp_peers must be 'last' or 'all', got {udp_peers!r}")
+            raise BridgeValueError(f"udp_peers must be 'last' or 'all', got {udp_peers!r}")
         self._scheme, self._host, self._port = _parse_listen(listen)
         self._all_peers = udp_peers == "all"
         self._peer_timeout_s = float(peer_timeout_s)
@@ -216,21 +215,22 @@ class LoopbackAutopilot:
         self.component_id = component_id
         caps = dict(DEFAULT_CAPACITY[profile])
         if isinstance(capacity, bool):
-            raise ValueError(f"capacity must be an int or a mapping, got {capacity!r}")
+            raise BridgeValueError(f"capacity must be an int or a mapping, got {capacity!r}")
         if isinstance(capacity, int):
             caps[0] = capacity
         elif capacity is not None:
             caps.update({int(k): int(v) for k, v in capacity.items()})
         if any(v < 0 for v in caps.values()):
-            raise ValueError(f"capacity must be >= 0, got {caps}")
+            raise BridgeValueError(f"capacity must be >= 0, got {caps}")
         self.capacity = caps
         self._vehicle = vehicle if vehicle is not None else StationaryVehicle()
         self._clock = clock
-        self._timings = timings or (PX4_TIMINGS if profile == "px4" else ARDUPILOT_TIMINGS)
+        self._firmware = profile_of(profile)
+        self._timings = timings or (PX4_TIMINGS if self._firmware is PX4 else ARDUPILOT_TIMINGS)
         self._not_ready_s = float(not_ready_s)
         self._tick_period = 1.0 / tick_hz
         self._heartbeat_period = 1.0 / heartbeat_hz
-        self._store = WritableMissionStore(marks_current=(profile == "px4"))
+        self._store = WritableMissionStore(marks_current=self._firmware.marks_current)
 
         self._mav = mavlink.MAVLink(_Sink(self), srcSystem=system_id, srcComponent=component_id)
         self._signing_key = bytes(signing_key) if signing_key is not None else None
@@ -324,7 +324,7 @@ class LoopbackAutopilot:
             "capacity": self.capacity,
             "timings": self._timings,
         }
-        if self.profile == "px4":
+        if self._firmware is PX4:
             self._server = Px4MissionServer(
                 **common, readback=px4_firmware_readback if self._firmware_readback else None
             )
@@ -466,7 +466,7 @@ class LoopbackAutopilot:
         self._send(
             mavlink.MAVLink_heartbeat_message(
                 mavlink.MAV_TYPE_QUADROTOR,
-                _AUTOPILOT[self.profile],
+                self._firmware.mav_autopilot,
                 state.base_mode,
                 state.custom_mode,
                 state.system_status,
@@ -502,7 +502,7 @@ class LoopbackAutopilot:
         return True
 
     def _send_autopilot_version(self) -> None:
-        version = (1 << 24) | (15 << 16) if self.profile == "px4" else (4 << 24) | (6 << 16)
+        version = self._firmware.firmware_version
         self._send(
             mavlink.MAVLink_autopilot_version_message(
                 _CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
@@ -560,7 +560,8 @@ class LoopbackAutopilot:
                 float(message.param1), float(message.param2), float(message.param3),
                 float(message.param4), float(message.x), float(message.y), float(message.z),
             )  # fmt: skip
-        if command == _CMD_DO_SET_MISSION_CURRENT and not _SET_CURRENT_COMMAND[self.profile]:
+        if command == _CMD_DO_SET_MISSION_CURRENT and \
+                not self._firmware.accepts_do_set_mission_current:
             self._ack_command(message, command, mavlink.MAV_RESULT_UNSUPPORTED)
             return
         if command == _CMD_DO_SET_MISSION_CURRENT:

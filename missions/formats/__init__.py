@@ -29,6 +29,7 @@ import os
 from pathlib import Path
 
 from missions.errors import MissionFileError
+from missions.firmware import profile_of
 from missions.formats import geojson, qgc_plan, wpl
 from missions.formats._common import read_bytes, write_atomic
 from missions.mission import FIRMWARES, Mission
@@ -39,6 +40,7 @@ __all__ = [
     "loads_mission",
     "not_kept",
     "read_mission",
+    "write_atomic",
     "write_mission",
 ]
 
@@ -99,7 +101,8 @@ def not_kept(mission: Mission, fmt: str) -> tuple[str, ...]:
     if any(item.autocontinue > 1 for item in real):
         lost.append("autocontinue values above 1 (a .plan stores a boolean)")
     placeholder = mission.home_placeholder()
-    if mission.firmware == "ardupilot" and mission.items and mission.items[0] != placeholder:
+    home_row = profile_of(mission.firmware).home_row
+    if home_row and mission.items and mission.items[0] != placeholder:
         lost.append("the seq-0 item, which is not the planned-home placeholder")
     return tuple(lost)
 

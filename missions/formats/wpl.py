@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 
 from missions.errors import MissionFileError, MissionValueError
+from missions.firmware import ARDUPILOT, profile_of
 from missions.formats._common import GLOBAL_FRAMES, UNSET_HOME, decode_text
 from missions.items import Command, Frame, MissionItem
 from missions.mission import FIRMWARES, HomePosition, Mission
@@ -68,7 +69,7 @@ def _row(index: int, item: MissionItem) -> str:
 
 def dumps(mission: Mission) -> str:
     """The ``.waypoints`` text for `mission` (mission items only)."""
-    rows = mission.for_firmware("ardupilot").items if mission.items else ()
+    rows = mission.for_firmware(ARDUPILOT.name).items if mission.items else ()
     if not rows and mission.planned_home is not None:
         rows = (mission.home_placeholder(),)
     lines = [HEADER, *(_row(i, item) for i, item in enumerate(rows))]
@@ -212,7 +213,7 @@ def loads(data: bytes | str, *, source: str | None = None, firmware: str = "ardu
     if mission.real_items and not any(item.current for item in mission.items):
         # Mission Planner flags only its home row current; read as PX4 that row is gone,
         # and MAVSDK / PX4 want exactly one current item: the first real one, as QGC does.
-        index = 1 if mission.firmware == "ardupilot" else 0
+        index = profile_of(mission.firmware).first_real_seq
         items = list(mission.items)
         items[index] = MissionItem(**{**items[index].as_dict(), "current": 1})
         mission = Mission(items=tuple(items), firmware=mission.firmware, planned_home=home)

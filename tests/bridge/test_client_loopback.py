@@ -12,7 +12,6 @@ from dataclasses import replace
 import pytest
 from builder_world import builder_mission
 
-from mavlink_bridge import loopback
 from mavlink_bridge.client import MissionClient, clear_mission, download_mission, upload_mission
 from mavlink_bridge.errors import (
     MissionRejected,
@@ -22,6 +21,7 @@ from mavlink_bridge.errors import (
 )
 from mavlink_bridge.link import connect
 from mavlink_bridge.loopback import LoopbackAutopilot
+from mavlink_bridge.loopback import autopilot as loopback
 from mavlink_bridge.loopback.relay import FaultyRelay
 from mavlink_bridge.signing import SigningConfig, key_from_passphrase
 from mavlink_bridge.transfer import TransferConfig
