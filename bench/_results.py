@@ -4,24 +4,18 @@ dies half-way never leaves a truncated table behind). Not a benchmark itself."""
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
+
+from missions.formats import write_atomic as _write_atomic
 
 RESULTS = Path(__file__).parent / "results"
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write `text` to `path` via a temp file in the same directory and ``os.replace``."""
+    """Write `text` to `path` (its directory created) with the project's one atomic writer,
+    ``missions.formats.write_atomic`` (temp file, fsync, ``os.replace``; 0644)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _write_atomic(path, text)
 
 
 def write_results(out_dir: Path, name: str, data: dict, markdown: str) -> tuple[Path, Path]:

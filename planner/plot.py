@@ -16,8 +16,6 @@ coordinates.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -207,9 +205,11 @@ def plot_plan(
     path : GridPath or None
         Anything with ``cells``, ``jump_points`` and ``waypoints`` (cell coordinates); None
         draws the map alone.
-    out_png : path-like
-        Destination. Written to a temporary file in the same directory, then renamed over it,
-        so a reader never sees half a PNG.
+    out_png : path-like or binary file
+        Destination: a path (written in place, as matplotlib writes) or an open binary file.
+        For an atomic write pass the file of ``missions.formats.write_atomic``, the project's
+        one atomic writer (``missionctl plan`` does: a reader never sees half a PNG, and the
+        figure gets the usual 0644).
     title : str, optional
         Default: mode, drone size and route length.
     trajectory : array_like, shape (N, 2), optional
@@ -228,8 +228,8 @@ def plot_plan(
 
     Returns
     -------
-    pathlib.Path
-        `out_png`.
+    pathlib.Path or file
+        `out_png` (a path as `pathlib.Path`).
     """
     from matplotlib import colormaps
     from matplotlib.artist import Artist
@@ -239,7 +239,7 @@ def plot_plan(
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    out = Path(out_png)
+    out = out_png if hasattr(out_png, "write") else Path(out_png)
     if max_pixels < 1:
         raise ValueError(f"max_pixels must be >= 1, got {max_pixels}")
     grid = inflated.grid
@@ -365,22 +365,7 @@ def plot_plan(
         cbar.ax.tick_params(labelsize=_FONT_PT)
         cbar.set_label("k (inflation coefficient)", fontsize=_FONT_PT)
 
-    directory = out.parent if str(out.parent) else Path(".")
-    # mkstemp makes the file 0600: give it the replaced file's mode, or 0644.
-    try:
-        mode = out.stat().st_mode & 0o777
-    except OSError:
-        mode = 0o644
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            os.fchmod(fh.fileno(), mode)
-            # zlib level 3 instead of PIL's 6: two thirds of the encoding time (33 -> 22 ms
-            # on a 512 x 512 map) for a file about 15 % larger.
-            fig.savefig(fh, format="png", dpi=dpi, pil_kwargs={"compress_level": 3})
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    # zlib level 3 instead of PIL's 6: two thirds of the encoding time (33 -> 22 ms on a
+    # 512 x 512 map) for a file about 15 % larger.
+    fig.savefig(out, format="png", dpi=dpi, pil_kwargs={"compress_level": 3})
     return out

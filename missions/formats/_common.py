@@ -6,7 +6,9 @@ import contextlib
 import math
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 from missions.errors import MissionFileError
 from missions.items import Frame
@@ -86,12 +88,16 @@ def decode_text(data: bytes | str, source: str | None) -> str:
     return text.removeprefix("\ufeff")
 
 
-def write_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write `text` to `path` so a reader sees the old file or the new one, never a part.
+def write_atomic(path: str | os.PathLike,
+                 data: str | bytes | Callable[[BinaryIO], object]) -> None:
+    """Write `data` to `path` so a reader sees the old file or the new one, never a part.
 
-    The text is complete before this is called; it goes to a temporary file in the same
-    directory (same filesystem, so `os.replace` is atomic), is flushed to disk, then
-    replaces the target. On any failure the temporary file is removed and the target is
+    The project's one atomic writer: mission files, figures (``missionctl``) and benchmark
+    results all go through it. `data` is text (written as UTF-8), bytes, or a function that
+    writes into the binary file it is given (``lambda fh: figure.savefig(fh, format="png")``).
+    It goes to a temporary file in the same directory (same filesystem, so `os.replace` is
+    atomic), is flushed to disk, then replaces the target. A replaced file keeps its mode, a
+    new one is 0644. On any failure the temporary file is removed and the target is
     untouched.
     """
     target = Path(os.fspath(path))
@@ -100,7 +106,8 @@ def write_atomic(path: str | os.PathLike, text: str) -> None:
         raise MissionFileError(f"directory {str(parent)!r} does not exist", path=str(target))
     if target.is_dir():
         raise MissionFileError("is a directory", path=str(target))
-    data = text.encode("utf-8")
+    if isinstance(data, str):
+        data = data.encode("utf-8")
     try:
         fd, temp_name = tempfile.mkstemp(dir=parent, prefix=f".{target.name}.", suffix=".tmp")
     except OSError as exc:
@@ -116,7 +123,10 @@ def write_atomic(path: str | os.PathLike, text: str) -> None:
     try:
         with os.fdopen(fd, "wb") as handle:
             os.fchmod(handle.fileno(), mode)
-            handle.write(data)
+            if isinstance(data, bytes):
+                handle.write(data)
+            else:
+                data(handle)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(temp_name, target)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 from shapely.geometry.polygon import orient
@@ -29,8 +30,8 @@ def _path_of(geometry):
     return MplPath.make_compound_path(*paths) if paths else None
 
 
-def plot_site_plan(site, inflated, path, out_png: str | os.PathLike, *, title: str | None = None,
-                   trajectory_xy=None, dpi: int = 110) -> Path:
+def plot_site_plan(site, inflated, path, out_png: str | os.PathLike | BinaryIO, *,
+                   title: str | None = None, trajectory_xy=None, dpi: int = 110):
     """Draw `site` (a `missions.site.SiteGrid`), the planned `path` and optionally a flown
     trajectory (fractional cells ``(N, 2)``) to a PNG; returns its path."""
     import matplotlib
@@ -101,7 +102,7 @@ def plot_site_plan(site, inflated, path, out_png: str | os.PathLike, *, title: s
     if title:
         ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    out = Path(out_png)
-    fig.savefig(out, dpi=dpi)
+    out = out_png if hasattr(out_png, "write") else Path(out_png)
+    fig.savefig(out, format="png", dpi=dpi)
     plt.close(fig)
     return out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import stat
 from types import SimpleNamespace
 
 import numpy as np
@@ -81,17 +82,27 @@ def test_mode_none_draws_no_band(tmp_path):
     assert _has_colour(out, colormaps["viridis"](0.0)) == 0
 
 
-def test_write_is_atomic_and_leaves_no_temporary_files(tmp_path):
+def test_written_through_the_atomic_writer_a_figure_is_0644_and_leaves_no_temporary_files(
+        tmp_path):
+    # missionctl writes the figure with missions.formats.write_atomic, the one atomic writer.
+    from missions import MissionFileError
+    from missions.formats import write_atomic
+
     target = tmp_path / "plan.png"
-    target.write_bytes(b"old")
-    plot_plan(_scene(20, 30, 0.5), _path(20, 30), target, title="custom")
+    write_atomic(target, lambda fh: plot_plan(_scene(20, 30, 0.5), _path(20, 30), fh,
+                                              title="custom"))
     assert Image.open(target).format == "PNG"
+    assert stat.S_IMODE(target.stat().st_mode) == 0o644
     assert sorted(os.listdir(tmp_path)) == ["plan.png"]
-    with pytest.raises(FileNotFoundError):
-        plot_plan(_scene(20, 30, 0.5), None, tmp_path / "missing" / "plan.png")
+    before = target.read_bytes()
+    with pytest.raises(MissionFileError):
+        write_atomic(tmp_path / "missing" / "plan.png",
+                     lambda fh: plot_plan(_scene(20, 30, 0.5), None, fh))
     with pytest.raises(ValueError, match="trajectory"):
-        plot_plan(_scene(20, 30, 0.5), None, target, trajectory=np.zeros((3, 3)))
-    assert sorted(os.listdir(tmp_path)) == ["plan.png"]
+        write_atomic(target, lambda fh: plot_plan(_scene(20, 30, 0.5), None, fh,
+                                                  trajectory=np.zeros((3, 3))))
+    assert sorted(os.listdir(tmp_path)) == ["plan.png"]  # the failed writes left nothing
+    assert target.read_bytes() == before
 
 
 def test_one_cell_map(tmp_path):
