@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mavlink_bridge._trajectory import Trajectory
+from mavlink_bridge.errors import FlightCheckError
 
 __all__ = ["TrajectoryClearance", "trajectory_clearance"]
 
@@ -64,7 +65,8 @@ def trajectory_clearance(trajectory: Trajectory, grid, georef, *, edge: str = "o
     from planner.clearance import point_clearance_m, polyline_clearance_m
 
     if len(trajectory) == 0:
-        raise ValueError("the trajectory is empty: the vehicle never flew")
+        raise FlightCheckError("the trajectory is empty: the vehicle never flew",
+                               reason="unfinished")
     cells = np.asarray(georef.geodetic_to_cell(trajectory.lat_deg, trajectory.lon_deg))
     cells = cells.reshape(-1, 2)
     # Consecutive samples closer than a millimetre add nothing but segments to measure.

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from missions.errors import MissionValueError
 from missions.georef import GeoReference
 from missions.items import Command, Frame, MissionItem, MissionType
 from missions.model import deg_to_e7
@@ -64,7 +65,7 @@ def polygon_items(
     on every vertex, frame GLOBAL, in order."""
     count = len(lat_deg)
     if count < 3:
-        raise ValueError(f"a fence polygon needs >= 3 vertices, got {count}")
+        raise MissionValueError(f"a fence polygon needs >= 3 vertices, got {count}")
     command = (
         Command.NAV_FENCE_POLYGON_VERTEX_INCLUSION
         if inclusion
@@ -151,7 +152,7 @@ def build_geofence(
     blocked = np.asarray(blocked, dtype=bool)
     height, width = blocked.shape
     if georef.map_height_cells != height:
-        raise ValueError(
+        raise MissionValueError(
             f"georef.map_height_cells={georef.map_height_cells} but the map has {height} rows"
         )
     keep_m = radius_m if clearance_m is None else float(clearance_m)

@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass, fields
 from enum import IntEnum
 
+from missions.errors import MissionValueError
+
 __all__ = ["Command", "Frame", "MissionItem", "MissionType"]
 
 
@@ -95,17 +97,17 @@ class MissionItem:
             if isinstance(value, bool) or not isinstance(value, int):
                 raise TypeError(f"MissionItem.{name} must be an int, got {value!r}")
             if not low <= value <= high:
-                raise ValueError(f"MissionItem.{name}={value} is outside [{low}, {high}]")
+                raise MissionValueError(f"MissionItem.{name}={value} is outside [{low}, {high}]")
             object.__setattr__(self, name, int(value))
         for name in ("param1", "param2", "param3", "param4", "z"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TypeError(f"MissionItem.{name} must be a number, got {value!r}")
             if math.isinf(value):
-                raise ValueError(f"MissionItem.{name} must not be infinite")
+                raise MissionValueError(f"MissionItem.{name} must not be infinite")
             object.__setattr__(self, name, float(value))
         if math.isnan(self.z):
-            raise ValueError("MissionItem.z must not be NaN")
+            raise MissionValueError("MissionItem.z must not be NaN")
 
     @property
     def params(self) -> tuple[float, float, float, float]:

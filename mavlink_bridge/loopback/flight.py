@@ -42,6 +42,7 @@ import pymap3d
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._trajectory import Trajectory
+from mavlink_bridge.errors import BridgeValueError
 from mavlink_bridge.loopback._flight_guidance import (
     NavTarget,
     at_xy,
@@ -186,7 +187,7 @@ class FlightParams:
 
     def __post_init__(self) -> None:
         if self.profile not in ("px4", "ardupilot"):
-            raise ValueError(f"profile must be 'px4' or 'ardupilot', got {self.profile!r}")
+            raise BridgeValueError(f"profile must be 'px4' or 'ardupilot', got {self.profile!r}")
         for name in (
             "cruise_speed_m_s",
             "max_speed_m_s",
@@ -202,9 +203,10 @@ class FlightParams:
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"FlightParams.{name} must be a positive number, got {value!r}")
+                raise BridgeValueError(f"FlightParams.{name} must be a positive number,"
+                                       f" got {value!r}")
         if not (math.isfinite(self.disarm_after_land_s) and self.disarm_after_land_s >= 0):
-            raise ValueError("FlightParams.disarm_after_land_s must be >= 0")
+            raise BridgeValueError("FlightParams.disarm_after_land_s must be >= 0")
 
 
 class _Phase(Enum):

@@ -31,6 +31,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 
+from mavlink_bridge.errors import BridgeValueError
 from mavlink_bridge.loopback._process import run_until_signalled
 
 __all__ = ["FaultSpec", "FaultyRelay", "RelayCounters", "main"]
@@ -41,7 +42,7 @@ UPLINK, DOWNLINK = "uplink", "downlink"  # GCS -> vehicle, vehicle -> GCS
 
 def _probability(name: str, value: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
-        raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
+        raise BridgeValueError(f"{name} must be a probability in [0, 1], got {value!r}")
     return float(value)
 
 
@@ -83,7 +84,7 @@ class FaultSpec:
         for name in ("delay_ms", "jitter_ms", "reorder_hold_ms"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+                raise BridgeValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -345,7 +346,7 @@ class FaultyRelay:
 def _parse_address(text: str) -> tuple[str, int]:
     host, sep, port = text.removeprefix("udp:").rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError(f"address must be 'host:port', got {text!r}")
+        raise BridgeValueError(f"address must be 'host:port', got {text!r}")
     return host, int(port)
 
 

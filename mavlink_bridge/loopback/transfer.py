@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 from typing import ClassVar
 
 from mavlink_bridge._mavlink import GLOBAL_FRAMES, item_from_message, mavlink
+from mavlink_bridge.errors import BridgeValueError
 from mavlink_bridge.loopback.vehicle import MissionStore
 from missions.items import MissionItem
 
@@ -79,7 +80,8 @@ class VehicleTimings:
         for name in ("request_interval_s", "transfer_timeout_s"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"VehicleTimings.{name} must be a positive number, got {value!r}")
+                raise BridgeValueError(f"VehicleTimings.{name} must be a positive number,"
+                                       f" got {value!r}")
 
 
 # MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT / MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT in PX4.

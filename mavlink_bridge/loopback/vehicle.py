@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
+from mavlink_bridge.errors import BridgeValueError
 from missions.items import MissionItem, MissionType
 from missions.mission import HomePosition
 
@@ -75,7 +76,8 @@ class HeartbeatState:
         for name, high in (("base_mode", 255), ("custom_mode", 2**32 - 1), ("system_status", 255)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= high:
-                raise ValueError(f"HeartbeatState.{name}={value!r} is not an int in [0, {high}]")
+                raise BridgeValueError(f"HeartbeatState.{name}={value!r}"
+                                       f" is not an int in [0, {high}]")
 
     @property
     def armed(self) -> bool:
@@ -105,7 +107,7 @@ class MissionStore:
     @staticmethod
     def _check_type(mission_type: int) -> int:
         if mission_type not in (0, 1, 2):
-            raise ValueError(
+            raise BridgeValueError(
                 f"mission_type must be 0 (mission), 1 (fence) or 2 (rally), got {mission_type!r}"
             )
         return int(mission_type)

@@ -1,0 +1,75 @@
+"""Bad arguments to public functions raise the package's own error, not a bare builtin.
+
+Each error is also the matching builtin (`MissionValueError` is a `ValueError`), so existing
+``except ValueError`` code keeps working, and ``missionctl`` maps the root to its documented
+exit code instead of "internal error" (exit 1, which is kept for real bugs).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mavlink_bridge._trajectory import Trajectory
+from mavlink_bridge.errors import BridgeError, BridgeValueError, FlightCheckError
+from mavlink_bridge.loopback import FaultSpec, FlightParams, LoopbackAutopilot
+from mavlink_bridge.loopback.transfer import VehicleTimings
+from mavlink_bridge.loopback.vehicle import HeartbeatState
+from missionctl.cli import _exit_code
+from missions.errors import MissionError, MissionValueError
+from missions.firmware import profile_of
+from missions.geofence import polygon_items
+from missions.items import MissionItem
+
+
+@pytest.mark.parametrize("make", [
+    lambda: MissionItem(seq=0, frame=999, command=16),
+    lambda: MissionItem(seq=0, frame=3, command=16, z=math.nan),
+    lambda: MissionItem(seq=0, frame=3, command=16, param1=math.inf),
+    lambda: polygon_items(np.array([47.0, 47.1]), np.array([8.0, 8.0]), inclusion=True),
+    lambda: profile_of("apm"),
+], ids=["frame", "nan-z", "inf-param", "two-vertex-fence", "firmware"])
+def test_bad_mission_values_raise_mission_errors(make):
+    with pytest.raises(MissionValueError) as caught:
+        make()
+    assert isinstance(caught.value, ValueError)
+    assert _exit_code(caught.value) == 2
+
+
+@pytest.mark.parametrize("make", [
+    lambda: LoopbackAutopilot("px4", capacity=-1),
+    lambda: LoopbackAutopilot("px4", listen="nowhere"),
+    lambda: LoopbackAutopilot("px4", readback="exact"),
+    lambda: FlightParams(profile="px4", cruise_speed_m_s=0.0),
+    lambda: FaultSpec(loss=1.5),
+    lambda: VehicleTimings(request_interval_s=-1.0, transfer_timeout_s=1.0),
+    lambda: HeartbeatState(base_mode=256),
+], ids=["capacity", "listen", "readback", "cruise-speed", "loss", "timing", "heartbeat"])
+def test_bad_vehicle_arguments_raise_bridge_value_errors(make):
+    with pytest.raises(BridgeValueError) as caught:
+        make()
+    assert isinstance(caught.value, ValueError)
+    assert _exit_code(caught.value) == 2
+
+
+def test_measuring_a_flight_that_never_happened_is_a_flight_check_error():
+    from missionctl.pipeline import trajectory_clearance
+    from missions.georef import GeoReference
+    from planner import OccupancyGrid
+
+    empty = Trajectory(time_s=[], lat_deg=[], lon_deg=[], alt_m=[], east_m=[], north_m=[])
+    grid = OccupancyGrid(blocked=np.zeros((3, 3), dtype=bool))
+    georef = GeoReference(origin_lat_deg=47.0, origin_lon_deg=8.0, resolution_m=1.0,
+                          map_height_cells=3)
+    with pytest.raises(FlightCheckError) as caught:
+        trajectory_clearance(empty, grid, georef)
+    assert isinstance(caught.value, BridgeError)
+    assert _exit_code(caught.value) == 5
+
+
+def test_a_plain_builtin_error_is_still_an_internal_error():
+    # The CLI keeps exit 1 for what is not one of our errors: a bug, not bad input.
+    assert _exit_code(ValueError("a bug")) is None
+    assert not issubclass(ValueError, MissionError)
