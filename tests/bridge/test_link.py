@@ -110,10 +110,8 @@ def test_connect_over_tcp():
 
 def test_no_heartbeat_is_a_link_error_naming_the_url():
     url = f"udpout:127.0.0.1:{free_udp_port()}"
-    t0 = time.monotonic()
-    with pytest.raises(LinkError) as info:
+    with pytest.raises(LinkError) as info:  # how soon: bench/timing_checks.py
         connect(url, heartbeat_timeout_s=0.3)
-    assert time.monotonic() - t0 < 2.0
     assert url in str(info.value) and "0.3 s" in str(info.value)
     assert info.value.url == url and info.value.timeout_s == 0.3
 

@@ -7,7 +7,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -318,12 +317,12 @@ def test_upload_of_a_mission_file_needs_connect(capsys, tmp_path):
     assert code == 2 and "--connect" in err
 
 
-def test_nobody_listening_exits_4_within_the_timeout(capsys, tmp_path):
+def test_nobody_listening_exits_4_naming_the_url(capsys, tmp_path):
+    # How soon it gives up is measured by bench/timing_checks.py.
     plan_file = small_mission_file(tmp_path)
-    start = time.monotonic()
     code, _, err = run(capsys, "upload", str(plan_file), "--connect", "udpout:127.0.0.1:9",
                        "--timeout", "0.5")
-    assert code == 4 and time.monotonic() - start < 3.0
+    assert code == 4
     assert "no heartbeat" in err and "udpout:127.0.0.1:9" in err
     code, _, _ = run(capsys, "download", "--connect", "udpout:127.0.0.1:9", "--timeout", "0.3",
                      "--out", str(tmp_path / "x.plan"))
@@ -333,10 +332,10 @@ def test_nobody_listening_exits_4_within_the_timeout(capsys, tmp_path):
 
 
 def test_download_to_an_unknown_format_exits_2_before_connecting(capsys, tmp_path):
-    start = time.monotonic()
+    # Before connecting: nobody listens there, and no heartbeat wait or link error came first.
     code, _, err = run(capsys, "download", "--connect", "udpout:127.0.0.1:9", "--timeout", "5",
                        "--out", str(tmp_path / "mission.kml"))
-    assert code == 2 and ".kml" in err and time.monotonic() - start < 2.0
+    assert code == 2 and ".kml" in err and "heartbeat" not in err
 
 
 def test_upload_of_a_missing_file_exits_2(capsys, tmp_path):

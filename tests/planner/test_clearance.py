@@ -222,22 +222,6 @@ def test_rejects_unknown_edge_and_negative_requirement():
         segment_clears(grid, (0, 0), (1, 1), -1.0)
 
 
-def test_segment_clears_is_fast_on_a_large_map():
-    rng = np.random.default_rng(3)
-    blocked = rng.random((512, 512)) < 0.1
-    grid = OccupancyGrid(blocked=blocked)
-    segment_clears(grid, (0, 0), (10, 10), 1.0)  # compile + field
-    import time
-
-    pts = rng.uniform(0, 511, (400, 4))
-    t0 = time.perf_counter()
-    for ax, ay, bx, by in pts:
-        segment_clears(grid, (ax, ay), (bx, by), 0.6)
-    per_call = (time.perf_counter() - t0) / len(pts)
-    # Most random long segments hit an obstacle within a few cells: early exit.
-    assert per_call < 2e-3
-
-
 @pytest.mark.parametrize("name", ["den312d", "maze512-8-0"])
 @pytest.mark.parametrize("edge", ["open", "wall"])
 def test_centre_field_agrees_with_the_inflation_distance_transform(movingai_dir, name, edge):

@@ -315,7 +315,8 @@ def test_rejects_jump_points_off_the_path():
         reduce_path(inf, [(0, 0), (1, 0)], jump_points=[(3, 3)])
 
 
-def test_long_maze_path_reduces_quickly(movingai_dir):
+def test_long_maze_path_reduces_with_its_guarantees(movingai_dir):
+    # How long it takes is measured by bench/timing_checks.py, not asserted here.
     from planner.movingai import read_movingai_map
 
     grid = read_movingai_map(movingai_dir / "maze512-8-0.map")
@@ -326,14 +327,8 @@ def test_long_maze_path_reduces_quickly(movingai_dir):
     goal = (int(free[-1][1]), int(free[-1][0]))
     found = jps_search(inf.traversable, start, goal)
     assert found is not None and len(found.cells) > 1000
-    reduce_path(inf, found.cells[:50], None)  # compile
-    import time
-
-    t0 = time.perf_counter()
     red = reduce_path(inf, found.cells, found.jump_points)
-    elapsed = time.perf_counter() - t0
     _check_guarantees(inf, found.cells, red)
-    assert elapsed < 1.0
     assert red.length_m < red.grid_length_m
 
 
