@@ -24,8 +24,9 @@ start), ACK source and command checked.
 vehicle's mission server on a fake clock with seeded loss (the vehicle side imports the ground
 station, never the other way round).
 
-The blocking `download_items` / `clear_items` / `set_current_item` remain the client's path;
-the upload has not been converted yet.
+`download_items` (and so every download and readback of the client) runs `DownloadTransfer`
+through `run_on_link`; clear, set-current and the upload still use their blocking loops
+(`mavlink_bridge._transfer_commands`, `_transfer_upload`).
 """
 
 from __future__ import annotations
@@ -37,17 +38,21 @@ from dataclasses import dataclass, field
 from mavlink_bridge._mavlink import item_from_message, mavlink
 from mavlink_bridge._transfer_session import (
     ACCEPTED,
+    CANCELLED,
+    POLL_S,
     TEXT_MEMORY_S,
     Target,
     TransferConfig,
     TransferResult,
     Transport,
+    cancel_check_for,
     checked_mission_type,
     statustext_of,
 )
 from mavlink_bridge.errors import (
     BridgeValueError,
     CommandRejected,
+    TransferCancelled,
     TransferTimeout,
     VehicleDataError,
     mission_error_for,
@@ -93,6 +98,24 @@ class _Transfer:
         self.started = 0.0
         self.texts: list[tuple[float, str]] = []
         self.last_heard: float | None = None
+        self.done = 0  # items transferred, for progress and cancel reports
+        self.total = 0
+        self.on_failure: list = []  # what the driver sends when the transfer raises
+
+    def cancel(self) -> list:
+        """Give up at the caller's request: what to send (the spec's OPERATION_CANCELLED ACK
+        for an upload or download) before `TransferCancelled` is raised."""
+        self.finished = True
+        if self.operation in ("upload", "download"):
+            return [self._ack(CANCELLED)]
+        return []
+
+    def cancelled(self) -> TransferCancelled:
+        return TransferCancelled(
+            f"{mission_type_name(self.mission_type)} {self.operation} cancelled after "
+            f"{self.done} of {self.total} items",
+            operation=self.operation, done=self.done, total=self.total,
+            mission_type=self.mission_type)
 
     def accepts(self, message) -> bool:
         """Whether `message` (already from the target) is for this transfer."""
@@ -151,7 +174,7 @@ class DownloadTransfer(_Transfer):
                        "STATUSTEXT"})
 
     def __init__(self, *, target: Target, mission_type: int = MissionType.MISSION,
-                 config: TransferConfig | None = None) -> None:
+                 config: TransferConfig | None = None, progress=None) -> None:
         kind = checked_mission_type(mission_type)
         if kind == MissionType.ALL:
             raise BridgeValueError("download needs mission_type 0, 1 or 2")
@@ -162,6 +185,7 @@ class DownloadTransfer(_Transfer):
         self._last_sent = None
         self._progress_deadline = 0.0
         self._rejection: tuple[int, int | None] | None = None  # error ACK awaiting its text
+        self.progress = progress
 
     def _request(self, seq: int):
         return mavlink.MAVLink_mission_request_int_message(
@@ -204,6 +228,9 @@ class DownloadTransfer(_Transfer):
             if self.count is not None:
                 return []  # a duplicate of the answer we already have
             self.count = int(message.count)
+            self.total = self.count
+            if self.progress is not None:
+                self.progress(0, self.count)
             if self.count == 0:
                 self._finish(now)
                 return [self._ack(ACCEPTED)]
@@ -229,13 +256,19 @@ class DownloadTransfer(_Transfer):
         try:
             item = item_from_message(message)
         except VehicleDataError:
+            # End the vehicle's side of the transfer too (it would wait for our next request
+            # until its own timeout), then report the value it sent.
             self.finished = True
+            self.on_failure = [self._ack(mavlink.MAV_MISSION_INVALID)]
             raise
         if kind == "MISSION_ITEM":
             self.float_items.add(seq)
         self.items.append(item)
+        self.done = len(self.items)
         self.retries = 0
         self._progress_deadline = now + self.config.stall_s
+        if self.progress is not None:
+            self.progress(len(self.items), self.count)
         if len(self.items) == self.count:
             self._finish(now, self.items, self.float_items)
             return [self._ack(ACCEPTED)]
@@ -401,26 +434,38 @@ class MessageRouter:
 def run_on_link(transfer: _Transfer, transport: Transport, *,
                 router: MessageRouter | None = None,
                 clock: Callable[[], float] = time.monotonic,
-                poll_s: float = 0.1) -> TransferResult:
+                cancel=None, poll_s: float = POLL_S) -> TransferResult:
     """Run `transfer` over `transport` (a `MavlinkLink`) until it finishes; its result.
 
     The one loop that owns ``recv``: messages go through `router` (default: one for the
-    transfer's target), answers and retries are sent as the transfer returns them.
+    transfer's target), answers and retries are sent as the transfer returns them. `cancel`
+    (a callable or ``threading.Event``) is checked at least every `poll_s` seconds.
     """
     router = router or MessageRouter(target=transfer.target)
     router.transfer = transfer
-    for message in transfer.start(clock()):
-        transport.send(message)
-    while not transfer.finished:
-        now = clock()
-        if transfer.deadline is not None and now >= transfer.deadline:
-            out = transfer.on_timeout(now)
-        else:
-            wait = poll_s if transfer.deadline is None else min(poll_s, transfer.deadline - now)
-            message = transport.recv(max(wait, 0.0))
-            out = [] if message is None else router.route(message, clock())
-        for message in out:
+    cancelled = cancel_check_for(cancel)
+    try:
+        for message in transfer.start(clock()):
             transport.send(message)
-    router.transfer = None
+        while not transfer.finished:
+            if cancelled is not None and cancelled():
+                for message in transfer.cancel():
+                    transport.send(message)
+                raise transfer.cancelled()
+            now = clock()
+            if transfer.deadline is not None and now >= transfer.deadline:
+                out = transfer.on_timeout(now)
+            else:
+                left = poll_s if transfer.deadline is None else transfer.deadline - now
+                message = transport.recv(max(min(poll_s, left), 0.0))
+                out = [] if message is None else router.route(message, clock())
+            for message in out:
+                transport.send(message)
+    except BaseException:
+        for message in transfer.on_failure:
+            transport.send(message)
+        raise
+    finally:
+        router.transfer = None
     assert transfer.result is not None
     return transfer.result
