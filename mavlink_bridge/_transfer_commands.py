@@ -7,7 +7,6 @@ import time
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._transfer_session import (
-    ACCEPTED,
     CMD_SET_MISSION_CURRENT,
     Clock,
     Session,
@@ -16,12 +15,12 @@ from mavlink_bridge._transfer_session import (
     TransferConfig,
     TransferResult,
     Transport,
-    checked_mission_type,
 )
 from mavlink_bridge.errors import (
     BridgeValueError,
     CommandRejected,
 )
+from mavlink_bridge.transfers import ClearTransfer, run_on_link
 from missions.items import MissionType
 from missions.mission import HomePosition
 
@@ -43,33 +42,9 @@ def clear_items(
         The error ACK (ArduPilot refuses to clear while an upload is in progress).
     TransferTimeout, TransferCancelled
     """
-    config = config or TransferConfig()
-    mission_type = checked_mission_type(mission_type)
-    s = Session(transport, target, clock, config, cancel, "clear", mission_type)
-    clear_message = mavlink.MAVLink_mission_clear_all_message(
-        target.system, target.component, mission_type
-    )
-    s.send(clear_message)
-    retries = 0
-    deadline = clock() + config.timeout_s
-    while True:
-        message = s.next(deadline, frozenset({"MISSION_ACK"}))
-        if message is None:
-            if retries >= config.max_retries:
-                raise s.timeout("MISSION_ACK", None, retries)
-            retries += 1
-            s.send(clear_message)
-            deadline = clock() + config.timeout_s
-            continue
-        result = int(message.type)
-        if result != ACCEPTED:
-            raise s.rejected(result, None)
-        return TransferResult(
-            operation="clear",
-            mission_type=mission_type,
-            retries=retries,
-            seconds=clock() - s.started,
-        )
+    # The sans-I/O ClearTransfer, driven over the transport (mavlink_bridge.transfers).
+    transfer = ClearTransfer(target=target, mission_type=mission_type, config=config)
+    return run_on_link(transfer, transport, clock=clock, cancel=cancel)
 
 
 _SET_CURRENT_TYPES = frozenset({"COMMAND_ACK", "MISSION_CURRENT"})

@@ -24,9 +24,11 @@ start), ACK source and command checked.
 vehicle's mission server on a fake clock with seeded loss (the vehicle side imports the ground
 station, never the other way round).
 
-`download_items` (and so every download and readback of the client) runs `DownloadTransfer`
-through `run_on_link`; clear, set-current and the upload still use their blocking loops
-(`mavlink_bridge._transfer_commands`, `_transfer_upload`).
+`download_items` (and so every download and readback of the client) and `clear_items` run
+`DownloadTransfer` / `ClearTransfer` through `run_on_link`. Set-current (with its
+DO_SET_MISSION_CURRENT -> MISSION_SET_CURRENT fallback and confirmation) and the upload still
+use their blocking loops (`mavlink_bridge._transfer_commands`, `_transfer_upload`);
+`SetCurrentTransfer` is the plain MISSION_SET_CURRENT exchange only.
 """
 
 from __future__ import annotations
