@@ -357,9 +357,13 @@ class CommandTransfer(_Transfer):
     wants = frozenset({"COMMAND_ACK", "STATUSTEXT"})
 
     def __init__(self, *, target: Target, command: int, params=(),
-                 config: TransferConfig | None = None) -> None:
+                 config: TransferConfig | None = None,
+                 in_progress_is_done: bool = False) -> None:
         super().__init__(target, MissionType.MISSION, config)
         self.command = int(command)
+        # MAV_RESULT_IN_PROGRESS: keep waiting for the final ACK, or take it as the answer
+        # (arming and MISSION_START report progress, the outcome shows in the telemetry).
+        self.in_progress_is_done = in_progress_is_done
         self.params = [float(p) for p in params] + [0.0] * (7 - len(params))
         self.ack_result: int | None = None
 
@@ -385,11 +389,11 @@ class CommandTransfer(_Transfer):
         if message.get_type() != "COMMAND_ACK" or int(message.command) != self.command:
             return []  # another command's answer
         result = int(message.result)
-        if result == mavlink.MAV_RESULT_IN_PROGRESS:
+        if result == mavlink.MAV_RESULT_IN_PROGRESS and not self.in_progress_is_done:
             self.deadline = now + self.config.timeout_s
             return []
         self.ack_result = result
-        if result != mavlink.MAV_RESULT_ACCEPTED:
+        if result not in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
             self.finished = True
             raise CommandRejected(command=self.command, result=result)
         self._finish(now)

@@ -17,12 +17,12 @@ import numpy as np
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.client import upload_mission
 from mavlink_bridge.errors import (
-    CommandRejected,
     FlightCheckError,
-    TransferTimeout,
 )
 from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator
 from mavlink_bridge.signing import load_key
+from mavlink_bridge.transfer import TransferConfig
+from mavlink_bridge.transfers import CommandTransfer, run_on_link
 from missionctl._flight_check import trajectory_clearance
 from missionctl._plan_files import (
     ModeComparison,
@@ -219,28 +219,13 @@ def max_deviation_m(trajectory_xy: np.ndarray, polyline_xy: np.ndarray,
 
 def _command(link, command: int, params: tuple[float, ...], *, timeout_s: float = 1.5,
              retries: int = 3) -> None:
-    """Send ``COMMAND_LONG`` and wait for its ``COMMAND_ACK`` (retransmitting, with
-    ``confirmation`` counting up as the spec asks)."""
-    target = link.target
-    values = list(params) + [0.0] * (7 - len(params))
-    for attempt in range(retries + 1):
-        link.send(mavlink.MAVLink_command_long_message(
-            target.system, target.component, command, attempt, *values))
-        deadline = time.monotonic() + timeout_s
-        while (remaining := deadline - time.monotonic()) > 0:
-            message = link.recv(remaining)
-            if message is None:
-                break
-            if message.get_type() == "COMMAND_ACK" and message.command == command:
-                if message.result in (0, 5):  # ACCEPTED, IN_PROGRESS
-                    return
-                raise CommandRejected(command=command, result=message.result)
-    raise TransferTimeout(
-        f"no COMMAND_ACK for command {command} after {retries} retries",
-        operation="command",
-        step=f"COMMAND_ACK for {command}",
-        retries=retries,
-    )
+    """``COMMAND_LONG`` until its ``COMMAND_ACK`` (retransmitted, ``confirmation`` counting
+    up as the spec asks): the ground station's sans-I/O `CommandTransfer`, which checks the
+    ACK's source and command."""
+    transfer = CommandTransfer(target=link.target, command=command, params=params,
+                               config=TransferConfig(timeout_s=timeout_s, max_retries=retries),
+                               in_progress_is_done=True)
+    run_on_link(transfer, link)
 
 
 def _wait_for_flight(link, mission: Mission, *, timeout_s: float) -> tuple[bool, tuple[int, ...]]:
