@@ -15,7 +15,10 @@ Checks (limit, from the test it came from):
 - ``missionctl upload``, nobody listening, ``--timeout 0.5`` (3 s; tests/missionctl/test_cli.py);
 - ``missionctl download --out x.kml`` refused before connecting (2 s; tests/missionctl/test_cli.py);
 - a 500-item upload + verify to the loopback (10 s; tests/bridge/test_client_loopback.py; see
-  also bench/bench_upload.py).
+  also bench/bench_upload.py);
+- five GCS heartbeats at 20 Hz (2 s; tests/bridge/test_link.py);
+- an upload whose link dies mid-transfer gives up within ``stall_s`` + 1 s
+  (tests/bridge/test_client_loopback.py).
 """
 
 from __future__ import annotations
@@ -129,6 +132,55 @@ def upload_500_items() -> float:
     return worst
 
 
+def gcs_heartbeats_5_at_20_hz() -> float:
+    from pymavlink import mavutil
+
+    from mavlink_bridge import MavlinkLink
+
+    port = _free_udp_port()
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+    link = MavlinkLink.open(f"udpout:127.0.0.1:{port}", heartbeat_rate_hz=20.0)
+    try:
+        link.start_heartbeat()
+        t0, got = time.monotonic(), 0
+        while got < 5 and time.monotonic() - t0 < 10.0:
+            got += listener.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is not None
+        return time.monotonic() - t0
+    finally:
+        link.close()
+        listener.close()
+
+
+def upload_stall_detected() -> float:
+    import threading
+
+    from _bridge_bench import make_mission
+
+    from mavlink_bridge import TransferConfig, TransferTimeout, connect, upload_mission
+    from mavlink_bridge.loopback import FaultyRelay, LoopbackAutopilot
+
+    fast = TransferConfig(timeout_s=0.3, item_timeout_s=0.1, max_retries=4)
+    with LoopbackAutopilot(profile="px4") as vehicle:
+        relay = FaultyRelay(forward_to=f"127.0.0.1:{vehicle.port}").start()
+        try:
+            with connect(f"udpout:127.0.0.1:{relay.port}", heartbeat_timeout_s=5) as link:
+                dead = threading.Event()
+
+                def kill_at_10(done, total):
+                    if done >= 10 and not dead.is_set():
+                        dead.set()
+                        relay.stop()
+
+                t0 = time.monotonic()
+                try:
+                    upload_mission(link, make_mission(40), progress=kill_at_10, config=fast)
+                except TransferTimeout:
+                    return time.monotonic() - t0 - fast.stall_s  # beyond the stall limit
+                raise SystemExit("the upload through a dead relay succeeded")
+        finally:
+            relay.stop()
+
+
 def main() -> int:
     sys.path.insert(0, str(Path(__file__).parent))
     with tempfile.TemporaryDirectory() as name:
@@ -140,6 +192,8 @@ def main() -> int:
             ("missionctl upload, nobody listening", lambda: upload_to_nobody(tmp), 3.0),
             ("missionctl download --out .kml", lambda: download_unknown_format(tmp), 2.0),
             ("500-item upload + verify (worst profile)", upload_500_items, 10.0),
+            ("5 GCS heartbeats at 20 Hz", gcs_heartbeats_5_at_20_hz, 2.0),
+            ("dead link mid-upload: time beyond stall_s", upload_stall_detected, 1.0),
         ]
         over = 0
         for label, measure, limit in checks:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import contextlib
 import math
 import threading
-import time
 from dataclasses import replace
 
 import pytest
@@ -155,7 +154,9 @@ def test_upload_and_verify_through_a_lossy_relay(profile, signed):
         assert [i.x for i in stored[offset:]] == [i.x for i in mission.items]
 
 
-def test_link_that_dies_mid_upload_times_out_within_bound_and_px4_keeps_its_mission():
+def test_link_that_dies_mid_upload_times_out_and_px4_keeps_its_mission():
+    # How soon (stall_s + 1 s) is measured by bench/timing_checks.py; the fake-clock stall rules
+    # are in test_transfer_upload.
     old = make_mission(5)
     new = make_mission(40)
     with LoopbackAutopilot(profile="px4") as vehicle:
@@ -170,14 +171,11 @@ def test_link_that_dies_mid_upload_times_out_within_bound_and_px4_keeps_its_miss
                         dead.set()
                         relay.stop()  # the radio link goes away mid-transfer
 
-                t0 = time.monotonic()
                 with pytest.raises(TransferTimeout) as info:
                     upload_mission(link, new, progress=kill_at_10, config=FAST)
-                elapsed = time.monotonic() - t0
         finally:
             relay.stop()
         assert info.value.operation == "upload" and info.value.seq is not None
-        assert elapsed <= FAST.stall_s + 1.0
         # PX4 writes uploads to the inactive slot: the old mission is still the stored one.
         assert [i.x for i in vehicle.stored(0)] == [i.x for i in old.items]
 
