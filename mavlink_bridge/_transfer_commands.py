@@ -7,7 +7,6 @@ import time
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._transfer_session import (
-    CMD_SET_MISSION_CURRENT,
     Clock,
     Session,
     SetCurrentResult,
@@ -16,11 +15,7 @@ from mavlink_bridge._transfer_session import (
     TransferResult,
     Transport,
 )
-from mavlink_bridge.errors import (
-    BridgeValueError,
-    CommandRejected,
-)
-from mavlink_bridge.transfers import ClearTransfer, run_on_link
+from mavlink_bridge.transfers import ClearTransfer, SetCurrentTransfer, run_on_link
 from missions.items import MissionType
 from missions.mission import HomePosition
 
@@ -44,7 +39,9 @@ def clear_items(
     """
     # The sans-I/O ClearTransfer, driven over the transport (mavlink_bridge.transfers).
     transfer = ClearTransfer(target=target, mission_type=mission_type, config=config)
-    return run_on_link(transfer, transport, clock=clock, cancel=cancel)
+    result = run_on_link(transfer, transport, clock=clock, cancel=cancel)
+    assert isinstance(result, TransferResult)
+    return result
 
 
 _SET_CURRENT_TYPES = frozenset({"COMMAND_ACK", "MISSION_CURRENT"})
@@ -72,82 +69,11 @@ def set_current_item(
         COMMAND_ACK DENIED / FAILED / TEMPORARILY_REJECTED (e.g. seq beyond the mission).
     TransferTimeout
     """
-    if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq <= 65535:
-        raise BridgeValueError(f"seq must be an int in 0..65535, got {seq!r}")
-    config = config or TransferConfig()
-    s = Session(transport, target, clock, config, cancel, "set_current", MissionType.MISSION)
-    confirmation = 0
-
-    def command():
-        return mavlink.MAVLink_command_long_message(
-            target.system,
-            target.component,
-            CMD_SET_MISSION_CURRENT,
-            confirmation,
-            float(seq),
-            0.0,  # param2: do not reset the mission (jump counters, etc.)
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-        )
-
-    legacy = mavlink.MAVLink_mission_set_current_message(target.system, target.component, seq)
-    method = "command"
-    accepted = False
-    last_sent = command()
-    s.send(last_sent)
-    retries = 0
-    total_retries = 0
-    deadline = clock() + config.timeout_s
-
-    def fall_back() -> None:
-        nonlocal method, last_sent, retries, deadline, accepted
-        method = "MISSION_SET_CURRENT"
-        accepted = True  # no ack exists for this message: MISSION_CURRENT is the answer
-        last_sent = legacy
-        s.send(legacy)
-        retries = 0
-        deadline = clock() + config.timeout_s
-
-    while True:
-        message = s.next(deadline, _SET_CURRENT_TYPES)
-        now = clock()
-        if message is None:
-            if retries >= config.max_retries:
-                if method == "command" and not accepted:
-                    fall_back()  # a vehicle that predates the command may ignore it silently
-                    continue
-                raise s.timeout(f"MISSION_CURRENT showing seq {seq}", seq, retries)
-            retries += 1
-            total_retries += 1
-            if method == "command" and not accepted:
-                confirmation = min(confirmation + 1, 255)
-                last_sent = command()
-            s.send(last_sent)
-            deadline = now + config.timeout_s
-            continue
-        kind = message.get_type()
-        if kind == "COMMAND_ACK":
-            if int(message.command) != CMD_SET_MISSION_CURRENT or method != "command":
-                continue
-            result = int(message.result)
-            if result == mavlink.MAV_RESULT_ACCEPTED:
-                accepted = True
-                deadline = now + config.confirm_timeout_s
-            elif result == mavlink.MAV_RESULT_IN_PROGRESS:
-                deadline = now + config.timeout_s
-            elif result == mavlink.MAV_RESULT_UNSUPPORTED:
-                fall_back()
-            else:
-                raise CommandRejected(command=CMD_SET_MISSION_CURRENT, result=result)
-            continue
-        # MISSION_CURRENT: only a confirmation once the vehicle has taken the request.
-        if accepted and int(message.seq) == seq:
-            return SetCurrentResult(
-                seq=seq, method=method, retries=total_retries, seconds=clock() - s.started
-            )
+    # The sans-I/O SetCurrentTransfer, driven over the transport (mavlink_bridge.transfers).
+    transfer = SetCurrentTransfer(target=target, seq=seq, config=config)
+    result = run_on_link(transfer, transport, clock=clock, cancel=cancel)
+    assert isinstance(result, SetCurrentResult)
+    return result
 
 
 _HOME_TYPES = frozenset({"HOME_POSITION", "COMMAND_ACK"})

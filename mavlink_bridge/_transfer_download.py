@@ -46,7 +46,9 @@ def download_items(
     # The sans-I/O DownloadTransfer, driven over the transport (mavlink_bridge.transfers).
     transfer = DownloadTransfer(target=target, mission_type=mission_type, config=config,
                                 progress=progress)
-    return run_on_link(transfer, transport, clock=clock, cancel=cancel)
+    result = run_on_link(transfer, transport, clock=clock, cancel=cancel)
+    assert isinstance(result, TransferResult)
+    return result
 
 
 _QUIET_TYPES = frozenset(

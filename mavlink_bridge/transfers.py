@@ -13,9 +13,10 @@ the loopback vehicle's mission servers do it):
 `DownloadTransfer`, `ClearTransfer` and `SetCurrentTransfer` follow the rules of
 `mavlink_bridge.transfer` (download: MISSION_REQUEST_LIST, then MISSION_REQUEST_INT per item
 with retries, duplicates dropped, an out-of-sequence item re-requested, the final ACK; clear:
-MISSION_CLEAR_ALL until its ACK; set-current: MISSION_SET_CURRENT until MISSION_CURRENT shows
-the item). `CommandTransfer` is one COMMAND_LONG / COMMAND_ACK transaction (arm, mode, mission
-start), ACK source and command checked.
+MISSION_CLEAR_ALL until its ACK; set-current: DO_SET_MISSION_CURRENT, falling back to
+MISSION_SET_CURRENT, until MISSION_CURRENT shows the item). `CommandTransfer` is one
+COMMAND_LONG / COMMAND_ACK transaction (arm, mode, mission start), ACK source and command
+checked.
 
 `MessageRouter` hands each message from the target to the running transfer and every message
 (heartbeats, telemetry, STATUSTEXT) to its listeners, so those coexist with a transfer.
@@ -24,11 +25,9 @@ start), ACK source and command checked.
 vehicle's mission server on a fake clock with seeded loss (the vehicle side imports the ground
 station, never the other way round).
 
-`download_items` (and so every download and readback of the client) and `clear_items` run
-`DownloadTransfer` / `ClearTransfer` through `run_on_link`. Set-current (with its
-DO_SET_MISSION_CURRENT -> MISSION_SET_CURRENT fallback and confirmation) and the upload still
-use their blocking loops (`mavlink_bridge._transfer_commands`, `_transfer_upload`);
-`SetCurrentTransfer` is the plain MISSION_SET_CURRENT exchange only.
+`download_items` (and so every download and readback of the client), `clear_items` and
+`set_current_item` run `DownloadTransfer` / `ClearTransfer` / `SetCurrentTransfer` through
+`run_on_link`. The upload (`mavlink_bridge._transfer_upload`) still has its blocking loop.
 """
 
 from __future__ import annotations
@@ -41,8 +40,10 @@ from mavlink_bridge._mavlink import item_from_message, mavlink
 from mavlink_bridge._transfer_session import (
     ACCEPTED,
     CANCELLED,
+    CMD_SET_MISSION_CURRENT,
     POLL_S,
     TEXT_MEMORY_S,
+    SetCurrentResult,
     Target,
     TransferConfig,
     TransferResult,
@@ -94,7 +95,7 @@ class _Transfer:
         self.config = config or TransferConfig()
         self.deadline: float | None = None
         self.finished = False
-        self.result: TransferResult | None = None
+        self.result: TransferResult | SetCurrentResult | None = None
         self.retries = 0
         self.total_retries = 0
         self.started = 0.0
@@ -315,10 +316,16 @@ class ClearTransfer(_Transfer):
 
 
 class SetCurrentTransfer(_Transfer):
-    """MISSION_SET_CURRENT until the vehicle's MISSION_CURRENT shows `seq`."""
+    """Make item `seq` current, confirmed by MISSION_CURRENT (the rules of `set_current_item`).
+
+    Sends ``MAV_CMD_DO_SET_MISSION_CURRENT`` (224, ``confirmation`` counting up); if the
+    vehicle answers UNSUPPORTED (PX4 1.15.2), or never acknowledges it, falls back to the older
+    ``MISSION_SET_CURRENT``. Success is the vehicle's ``MISSION_CURRENT`` showing `seq` once
+    the request was taken (spec: the broadcast is the confirmation, not the ACK).
+    """
 
     operation = "set_current"
-    wants = frozenset({"MISSION_CURRENT", "STATUSTEXT"})
+    wants = frozenset({"COMMAND_ACK", "MISSION_CURRENT", "STATUSTEXT"})
 
     def __init__(self, *, target: Target, seq: int,
                  config: TransferConfig | None = None) -> None:
@@ -326,27 +333,70 @@ class SetCurrentTransfer(_Transfer):
             raise BridgeValueError(f"seq must be an int in 0..65535, got {seq!r}")
         super().__init__(target, MissionType.MISSION, config)
         self.seq = seq
+        self.method = "command"
+        self.accepted = False
+        self.confirmation = 0
+        self._last_sent = None
 
-    def _message(self):
-        return mavlink.MAVLink_mission_set_current_message(
-            self.target.system, self.target.component, self.seq)
+    def _command(self):
+        return mavlink.MAVLink_command_long_message(
+            self.target.system, self.target.component, CMD_SET_MISSION_CURRENT,
+            self.confirmation, float(self.seq),
+            0.0,  # param2: do not reset the mission (jump counters, etc.)
+            0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _send(self, message, now: float, timeout_s: float) -> list:
+        self._last_sent = message
+        self.deadline = now + timeout_s
+        return [message]
+
+    def _fall_back(self, now: float) -> list:
+        self.method = "MISSION_SET_CURRENT"
+        self.accepted = True  # no ack exists for this message: MISSION_CURRENT is the answer
+        self.retries = 0
+        return self._send(mavlink.MAVLink_mission_set_current_message(
+            self.target.system, self.target.component, self.seq), now, self.config.timeout_s)
 
     def start(self, now: float) -> list:
         self.started = now
-        self.deadline = now + self.config.timeout_s
-        return [self._message()]
+        return self._send(self._command(), now, self.config.timeout_s)
 
     def on_timeout(self, now: float) -> list:
         if self.retries >= self.config.max_retries:
-            raise self._timeout(f"MISSION_CURRENT {self.seq}", self.seq, now)
+            if self.method == "command" and not self.accepted:
+                return self._fall_back(now)  # a vehicle predating the command may ignore it
+            raise self._timeout(f"MISSION_CURRENT showing seq {self.seq}", self.seq, now)
         self.retries += 1
         self.total_retries += 1
-        self.deadline = now + self.config.timeout_s
-        return [self._message()]
+        if self.method == "command" and not self.accepted:
+            self.confirmation = min(self.confirmation + 1, 255)
+            return self._send(self._command(), now, self.config.timeout_s)
+        return self._send(self._last_sent, now, self.config.timeout_s)
 
     def on_message(self, message, now: float) -> list:
-        if message.get_type() == "MISSION_CURRENT" and int(message.seq) == self.seq:
-            self._finish(now)
+        kind = message.get_type()
+        if kind == "COMMAND_ACK":
+            if int(message.command) != CMD_SET_MISSION_CURRENT or self.method != "command":
+                return []
+            result = int(message.result)
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                self.accepted = True
+                self.deadline = now + self.config.confirm_timeout_s
+            elif result == mavlink.MAV_RESULT_IN_PROGRESS:
+                self.deadline = now + self.config.timeout_s
+            elif result == mavlink.MAV_RESULT_UNSUPPORTED:
+                return self._fall_back(now)
+            else:
+                self.finished = True
+                raise CommandRejected(command=CMD_SET_MISSION_CURRENT, result=result)
+            return []
+        # MISSION_CURRENT: only a confirmation once the vehicle has taken the request.
+        if kind == "MISSION_CURRENT" and self.accepted and int(message.seq) == self.seq:
+            self.finished = True
+            self.deadline = None
+            self.result = SetCurrentResult(seq=self.seq, method=self.method,
+                                           retries=self.total_retries,
+                                           seconds=now - self.started)
         return []
 
 
@@ -440,7 +490,7 @@ class MessageRouter:
 def run_on_link(transfer: _Transfer, transport: Transport, *,
                 router: MessageRouter | None = None,
                 clock: Callable[[], float] = time.monotonic,
-                cancel=None, poll_s: float = POLL_S) -> TransferResult:
+                cancel=None, poll_s: float = POLL_S) -> TransferResult | SetCurrentResult:
     """Run `transfer` over `transport` (a `MavlinkLink`) until it finishes; its result.
 
     The one loop that owns ``recv``: messages go through `router` (default: one for the

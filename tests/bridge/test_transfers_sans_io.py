@@ -109,8 +109,9 @@ def test_the_same_objects_run_over_udp_while_telemetry_keeps_coming():
         assert result.items == blocking.items  # the blocking loop agrees
         # Telemetry the download does not use reached the router's listeners meanwhile.
         assert "MISSION_CURRENT" in seen and "MISSION_ITEM_INT" in seen
-        run_on_link(SetCurrentTransfer(target=vehicle_target, seq=3), link)
-        assert vehicle.missions.current_seq == 3
+        # PX4 refuses DO_SET_MISSION_CURRENT: the transfer falls back to MISSION_SET_CURRENT.
+        done = run_on_link(SetCurrentTransfer(target=vehicle_target, seq=3), link)
+        assert vehicle.missions.current_seq == 3 and done.method == "MISSION_SET_CURRENT"
 
 
 def test_a_command_transaction_checks_the_ack_of_its_own_command():
