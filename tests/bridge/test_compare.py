@@ -307,8 +307,10 @@ def _builder_missions():
 
 @pytest.mark.parametrize("vehicle", ["px4", "ardupilot"])
 def test_builder_missions_pass_against_the_firmware_storage_model(vehicle):
-    # The loopback's model (mavlink_bridge.loopback.storage) is written separately from
-    # compare's rules: a differential check over every item the builder emits.
+    # The loopback's storage model and compare's tolerances read the same FirmwareProfile
+    # table (missions.firmware), so this only checks that the two readings of it agree over
+    # every item the builder emits; the table itself is checked against real PX4 1.15.2
+    # readbacks in test_firmware_transcripts.py.
     model = px4_firmware_readback if vehicle == "px4" else ardupilot_firmware_readback
     for mission in _builder_missions():
         plan = mission.for_firmware(vehicle)
