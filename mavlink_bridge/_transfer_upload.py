@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import contextlib
 import re
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 
 from mavlink_bridge._mavlink import item_to_message, mavlink
 from mavlink_bridge._transfer_session import (
@@ -16,9 +16,9 @@ from mavlink_bridge._transfer_session import (
     INVALID_SEQUENCE,
     MAYBE_NOT_OURS,
     NO_SPACE,
+    TEXT_MEMORY_S,
     Clock,
     ProgressCallback,
-    Session,
     Target,
     TransferConfig,
     TransferResult,
@@ -31,11 +31,11 @@ from mavlink_bridge.errors import (
     FinalAckLost,
     MissionNoSpace,
     MissionProtocolError,
-    TransferCancelled,
     VehicleNotReady,
     mission_result_name,
     mission_type_name,
 )
+from mavlink_bridge.transfers import _Transfer, run_on_link
 from missions.firmware import PROFILES
 from missions.items import MissionItem, MissionType
 
@@ -86,227 +86,290 @@ def upload_items(
         ACCEPTED before every item was requested, or a request beyond the count.
     TransferTimeout, TransferCancelled
     """
-    config = config or TransferConfig()
-    mission_type = checked_mission_type(mission_type)
-    if mission_type == MissionType.ALL:
-        raise BridgeValueError("upload needs mission_type 0, 1 or 2 (255 is for clear only)")
-    items = checked_items(items, mission_type)
-    count = len(items)
-    s = Session(transport, target, clock, config, cancel, "upload", mission_type)
-    s.total = count
+    transfer = UploadTransfer(target=target, items=items, mission_type=mission_type,
+                              config=config, progress=progress, firmware=firmware)
+    result = run_on_link(transfer, transport, clock=clock, cancel=cancel)
+    assert isinstance(result, TransferResult)
+    return result
 
-    def report(done: int) -> None:
-        if done > s.done:
-            s.done = done
-            if progress is not None:
-                progress(done, count)
 
-    if progress is not None:
-        progress(0, count)
+class UploadTransfer(_Transfer):
+    """Upload `items` of one mission type: the sans-I/O state object `upload_items` drives.
 
-    try:
-        return _upload(s, items, count, mission_type, config, report, firmware)
-    except TransferCancelled:
-        raise  # Session.check_cancel already told the vehicle
-    except BaseException:
-        # Spec "Canceling Operations": whatever ended our side (an error, Ctrl-C, SIGTERM),
+    The rules are `mavlink_bridge.transfer`'s: MISSION_COUNT, then the item each request asks
+    for (always as MISSION_ITEM_INT), retries per step and a stall limit, an error ACK that
+    may answer someone else held until the vehicle shows whether it ended our transfer,
+    ArduPilot's boot-time NO_SPACE retried, ERROR after a repeat of the last item read as a
+    lost final ACK. Whatever ends the transfer on our side, the vehicle is told with
+    MISSION_ACK OPERATION_CANCELLED (`on_failure`).
+    """
+
+    operation = "upload"
+    wants = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "STATUSTEXT"})
+
+    def __init__(self, *, target: Target, items: Sequence[MissionItem],
+                 mission_type: int = MissionType.MISSION, config: TransferConfig | None = None,
+                 progress: ProgressCallback | None = None, firmware: str | None = None) -> None:
+        kind = checked_mission_type(mission_type)
+        if kind == MissionType.ALL:
+            raise BridgeValueError("upload needs mission_type 0, 1 or 2 (255 is for clear only)")
+        super().__init__(target, kind, config)
+        self.items = checked_items(items, kind)
+        self.count = self.total = len(self.items)
+        self.progress = progress
+        self.fw = PROFILES.get(firmware) if firmware is not None else None
+        self._count_message = mavlink.MAVLink_mission_count_message(
+            target.system, target.component, self.count, kind)
+        self._last_sent = self._count_message
+        self.in_items = False  # False: waiting for the first request (or the ACK of count 0)
+        self.highest = -1  # highest seq the vehicle has requested
+        self.not_ready_since: float | None = None
+        self.not_ready_attempts = 0
+        # Items sent after the first send of items[count - 1] (-1: not sent yet). ArduPilot
+        # answers ERROR to an item that arrives after its upload ended, so an ERROR once this
+        # is >= 1 may be the answer to a repeat (timeout resend, or a duplicated request).
+        self.sends_after_last = -1
+        self.last_request = -1  # seq of the latest request (a restarted upload goes back to 0)
+        # An error ACK while items remain, held until the vehicle shows whether it ended our
+        # transfer: (result, highest seq requested when it came, deadline, what it said).
+        self.held_error: tuple[int, int, float, str | None] | None = None
+        self.ignored_acks: list[str] = []
+        self._count_sent_at = 0.0
+        self._step_deadline = 0.0
+        self._progress_deadline = 0.0
+        # A pause: ("no_space", NO_SPACE ack time) waiting for ArduPilot's capacity text,
+        # ("reject", result) waiting for the text that explains an early error ACK,
+        # ("not_ready", NO_SPACE ack time) before MISSION_COUNT is sent again.
+        self._pause: tuple[str, float] | None = None
+
+    # -- helpers -------------------------------------------------------------------------
+
+    def _report(self, done: int) -> None:
+        if done > self.done:
+            self.done = done
+            if self.progress is not None:
+                self.progress(done, self.count)
+
+    def _set_deadline(self) -> None:
+        deadline = min(self._step_deadline, self._progress_deadline)
+        if self.held_error is not None:
+            deadline = min(deadline, self.held_error[2])
+        self.deadline = deadline
+
+    def _send(self, message, now: float) -> list:
+        self._last_sent = message
+        if self.sends_after_last >= 0:
+            self.sends_after_last += 1
+        self._step_deadline = now + self.config.timeout_s
+        self._set_deadline()
+        return [message]
+
+    def _send_count(self, now: float) -> list:
+        self._count_sent_at = now
+        self._last_sent = self._count_message
+        self.retries = 0
+        self._step_deadline = now + self.config.timeout_s
+        self._progress_deadline = now + self.config.stall_s
+        self._set_deadline()
+        return [self._count_message]
+
+    def _recent_text(self, now: float) -> str | None:
+        return next((t for stamp, t in reversed(self.texts) if now - stamp <= TEXT_MEMORY_S),
+                    None)
+
+    def _text_since(self, pattern, since: float):
+        for stamp, text in reversed(self.texts):
+            if stamp >= since and (match := pattern.search(text)):
+                return match
+        return None
+
+    def _waiting_for(self) -> str:
+        if not self.in_items:
+            return "the first MISSION_REQUEST" if self.count else "MISSION_ACK"
+        if self.highest == self.count - 1:
+            return "the final MISSION_ACK"
+        return f"MISSION_REQUEST for seq {self.highest + 1}"
+
+    def _fail(self, error: BaseException) -> BaseException:
+        self.finished = True
+        return error
+
+    # -- protocol ------------------------------------------------------------------------
+
+    def start(self, now: float) -> list:
+        self.started = now
+        # Spec "Canceling Operations": whatever ends our side (an error, Ctrl-C, SIGTERM),
         # tell the vehicle so it leaves the transfer now instead of at its own timeout. PX4
         # then drops the part (it commits only a complete upload); ArduPilot ignores a GCS's
         # MISSION_ACK and has stored what arrived, which `MissionClient.upload` repairs.
-        with contextlib.suppress(Exception):
-            s.ack(CANCELLED)
-        raise
+        self.on_failure = [self._ack(CANCELLED)]
+        if self.progress is not None:
+            self.progress(0, self.count)
+        return self._send_count(now)
 
-
-def _upload(s: Session, items, count: int, mission_type: int, config: TransferConfig, report,
-            firmware: str | None) -> TransferResult:
-    target, clock = s.target, s.clock
-    fw = PROFILES.get(firmware) if firmware is not None else None
-    count_message = mavlink.MAVLink_mission_count_message(
-        target.system, target.component, count, mission_type
-    )
-    count_sent_at = clock()
-    s.send(count_message)
-    last_sent = count_message
-    in_items = False  # False: waiting for the first request (or the ACK of count 0)
-    highest = -1  # highest seq the vehicle has requested
-    retries = 0  # retransmissions on the current step
-    total_retries = 0
-    not_ready_since: float | None = None
-    not_ready_attempts = 0
-    # Items sent after the first send of items[count - 1] (-1: not sent yet). ArduPilot
-    # answers ERROR to an item that arrives after its upload ended, so an ERROR once this is
-    # >= 1 may be the answer to a repeat (timeout resend, or a duplicated / late request).
-    sends_after_last = -1
-    last_request = -1  # seq of the latest request (a restarted upload goes back to 0)
-    # An error ACK while items remain, held until the vehicle shows whether it ended our
-    # transfer: (result, highest seq requested when it came, deadline, what it said).
-    held_error: tuple[int, int, float, str | None] | None = None
-    ignored_acks: list[str] = []
-    step_deadline = clock() + config.timeout_s
-    progress_deadline = clock() + config.stall_s
-
-    def waiting_for() -> str:
-        if not in_items:
-            return "the first MISSION_REQUEST" if count else "MISSION_ACK"
-        if highest == count - 1:
-            return "the final MISSION_ACK"
-        return f"MISSION_REQUEST for seq {highest + 1}"
-
-    while True:
-        deadline = min(step_deadline, progress_deadline)
-        if held_error is not None:
-            deadline = min(deadline, held_error[2])
-        message = s.next(deadline, _UPLOAD_TYPES)
-        now = clock()
-        if held_error is not None and now >= held_error[2]:
+    def on_timeout(self, now: float) -> list:
+        if self._pause is not None:
+            return self._end_pause(None, now)
+        if self.held_error is not None and now >= self.held_error[2]:
             # No request beyond it followed: the vehicle really ended the transfer there.
-            raise s.rejected(held_error[0], held_error[1] if held_error[1] >= 0 else None)
-        if message is None:
-            stalled = now >= progress_deadline and in_items
-            if stalled or retries >= config.max_retries:
-                seq = highest if in_items else None
-                raise s.timeout(waiting_for(), seq, retries)
-            retries += 1
-            total_retries += 1
-            s.send(last_sent)
-            if sends_after_last >= 0:
-                sends_after_last += 1
-            step_deadline = now + config.timeout_s
-            if not in_items:
-                progress_deadline = now + config.stall_s
-            continue
+            result, at = self.held_error[0], self.held_error[1]
+            raise self._fail(self._rejected(result, at if at >= 0 else None, now))
+        stalled = now >= self._progress_deadline and self.in_items
+        if stalled or self.retries >= self.config.max_retries:
+            seq = self.highest if self.in_items else None
+            raise self._fail(self._timeout(self._waiting_for(), seq, now))
+        self.retries += 1
+        self.total_retries += 1
+        if not self.in_items:
+            self._progress_deadline = now + self.config.stall_s
+        return self._send(self._last_sent, now)
 
+    def _end_pause(self, text_match, now: float) -> list:
+        assert self._pause is not None
+        kind, at = self._pause
+        self._pause = None
+        if kind == "reject":
+            raise self._fail(self._rejected(int(at), None, now))
+        if kind == "not_ready":
+            return self._send_count(now)
+        # "no_space": the explanation came (or the grace ended); `at` is the ACK's time.
+        capacity = int(text_match.group(1)) if text_match else None
+        fw = self.fw
+        if capacity or (capacity is None and (fw is None or fw.no_space_means_full)):
+            raise self._fail(MissionNoSpace(mission_type=self.mission_type,
+                                            capacity=capacity, count=self.count))
+        # Capacity 0 (or ArduPilot without its explanation): storage not initialised yet.
+        if self.not_ready_since is None:
+            self.not_ready_since = at
+        self.not_ready_attempts += 1
+        config = self.config
+        if at + config.not_ready_retry_s - self.not_ready_since > config.not_ready_timeout_s:
+            raise self._fail(VehicleNotReady(
+                mission_type=self.mission_type, count=self.count,
+                waited_s=at - self.not_ready_since, attempts=self.not_ready_attempts))
+        resume = at + config.not_ready_retry_s
+        if now >= resume:
+            return self._send_count(now)
+        self._pause = ("not_ready", at)
+        self.deadline = resume
+        return []
+
+    def on_message(self, message, now: float) -> list:
         kind = message.get_type()
+        if self._pause is not None:
+            pause = self._pause[0]
+            if kind != "STATUSTEXT" or pause == "not_ready":
+                return []  # a pause drops everything but the explanation it waits for
+            if pause == "reject":
+                return self._end_pause(None, now)
+            match = self._text_since(CAPACITY_TEXT, self._count_sent_at)
+            return self._end_pause(match, now) if match else []
+        if self.held_error is not None and now >= self.held_error[2]:
+            return self.on_timeout(now)
         if kind == "STATUSTEXT":
-            continue
+            return []
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            seq = int(message.seq)
-            if seq >= count:
-                raise MissionProtocolError(
-                    f"vehicle requested {mission_type_name(mission_type)} item {seq} of a "
-                    f"{count}-item upload",
-                    operation="upload",
-                    seq=seq,
-                    mission_type=mission_type,
-                )
-            if held_error is not None and seq > held_error[1]:
-                # Only a vehicle still in our transfer asks for an item it never asked for
-                # before: the held error ACK answered someone else (a duplicate of our
-                # MISSION_COUNT), not our upload.
-                result, at, _, text = held_error
-                ignored_acks.append(
-                    f"MISSION_ACK {mission_result_name(result)} while item {at} was outstanding, "
-                    f"followed by a request for item {seq}"
-                    + (f" (vehicle said {text!r})" if text else "")
-                )
-                held_error = None
-            if seq > highest:
-                highest = seq
-                retries = 0
-                progress_deadline = now + config.stall_s
-                report(seq)
-            else:
-                total_retries += 1  # a repeat request: its answer was lost, send it again
-                if seq == last_request + 1:
-                    # Moving forward again after going back (ArduPilot restarted the upload
-                    # on a duplicate of our MISSION_COUNT): that is progress too.
-                    retries = 0
-                    progress_deadline = now + config.stall_s
-            last_request = seq
-            in_items = True
-            # Always MISSION_ITEM_INT, also for the deprecated MISSION_REQUEST (spec; ArduPilot
-            # requests with MISSION_REQUEST and accepts ITEM_INT replies).
-            last_sent = item_to_message(
-                items[seq], target_system=target.system, target_component=target.component
-            )
-            s.send(last_sent)
-            if sends_after_last >= 0:
-                sends_after_last += 1
-            elif seq == count - 1:
-                sends_after_last = 0
-            step_deadline = now + config.timeout_s
-            continue
+            return self._on_request(int(message.seq), now)
+        return self._on_ack(int(message.type), now)
 
-        # MISSION_ACK
-        result = int(message.type)
+    def _on_request(self, seq: int, now: float) -> list:
+        count = self.count
+        if seq >= count:
+            raise self._fail(MissionProtocolError(
+                f"vehicle requested {mission_type_name(self.mission_type)} item {seq} of a "
+                f"{count}-item upload", operation="upload", seq=seq,
+                mission_type=self.mission_type))
+        held = self.held_error
+        if held is not None and seq > held[1]:
+            # Only a vehicle still in our transfer asks for an item it never asked for
+            # before: the held error ACK answered someone else (a duplicate of our
+            # MISSION_COUNT), not our upload.
+            result, at, _, text = held
+            self.ignored_acks.append(
+                f"MISSION_ACK {mission_result_name(result)} while item {at} was outstanding, "
+                f"followed by a request for item {seq}"
+                + (f" (vehicle said {text!r})" if text else ""))
+            self.held_error = None
+        if seq > self.highest:
+            self.highest = seq
+            self.retries = 0
+            self._progress_deadline = now + self.config.stall_s
+            self._report(seq)
+        else:
+            self.total_retries += 1  # a repeat request: its answer was lost, send it again
+            if seq == self.last_request + 1:
+                # Moving forward again after going back (ArduPilot restarted the upload on a
+                # duplicate of our MISSION_COUNT): that is progress too.
+                self.retries = 0
+                self._progress_deadline = now + self.config.stall_s
+        self.last_request = seq
+        self.in_items = True
+        # Always MISSION_ITEM_INT, also for the deprecated MISSION_REQUEST (spec; ArduPilot
+        # requests with MISSION_REQUEST and accepts ITEM_INT replies).
+        item = item_to_message(self.items[seq], target_system=self.target.system,
+                               target_component=self.target.component)
+        out = self._send(item, now)
+        if self.sends_after_last < 0 and seq == count - 1:
+            self.sends_after_last = 0
+        return out
+
+    def _on_ack(self, result: int, now: float) -> list:
+        count, highest, mission_type = self.count, self.highest, self.mission_type
         if result == ACCEPTED:
-            if count == 0 or (in_items and highest == count - 1):
-                report(count)
-                return TransferResult(
-                    operation="upload",
-                    mission_type=mission_type,
-                    items=items,
-                    retries=total_retries,
-                    seconds=clock() - s.started,
-                    not_ready_attempts=not_ready_attempts,
-                    ignored_acks=tuple(ignored_acks),
-                )
-            if not in_items:
-                # ACCEPTED before any request cannot be for this upload: a late duplicate of an
-                # earlier operation's ACK (there are no transaction ids). Keep waiting.
-                continue
-            raise MissionProtocolError(
+            if count == 0 or (self.in_items and highest == count - 1):
+                self._report(count)
+                self.on_failure = []
+                self._finish(now, self.items)
+                assert isinstance(self.result, TransferResult)
+                self.result = replace(self.result, not_ready_attempts=self.not_ready_attempts,
+                                      ignored_acks=tuple(self.ignored_acks))
+                return []
+            if not self.in_items:
+                # ACCEPTED before any request cannot be for this upload: a late duplicate of
+                # an earlier operation's ACK (there are no transaction ids). Keep waiting.
+                return []
+            raise self._fail(MissionProtocolError(
                 f"vehicle sent MISSION_ACK ACCEPTED after requesting only {highest + 1} of "
                 f"{count} {mission_type_name(mission_type)} items; the upload is not trusted",
-                operation="upload",
-                seq=highest,
-                mission_type=mission_type,
-            )
-        if result == INVALID_SEQUENCE and in_items:
-            # ArduPilot's answer to a duplicated item; the transfer goes on (see module doc).
-            continue
-        if result == ERROR and sends_after_last >= 1 and fw is not None \
-                and fw.stray_item_answered_error:
-            # ArduPilot answers an item outside an upload with ERROR: this is the answer to an
-            # item we sent after the last one (our timeout resend, or the answer to a duplicated
-            # or late request), so its upload has ended and its final ACCEPTED was lost (or it
-            # gave up and its CANCELLED was lost). Not a success we may report, and not the
-            # vehicle rejecting the plan either; waiting longer cannot help. (Should it have
-            # rejected the last item itself, the readback that must follow shows it.)
-            raise FinalAckLost(
+                operation="upload", seq=highest, mission_type=mission_type))
+        if result == INVALID_SEQUENCE and self.in_items:
+            return []  # ArduPilot's answer to a duplicated item; the transfer goes on
+        fw = self.fw
+        if (result == ERROR and self.sends_after_last >= 1 and fw is not None
+                and fw.stray_item_answered_error):
+            # ArduPilot answers an item outside an upload with ERROR: this is the answer to
+            # an item we sent after the last one (our timeout resend, or the answer to a
+            # duplicated or late request), so its upload has ended and its final ACCEPTED was
+            # lost (or it gave up and its CANCELLED was lost). Not a success we may report,
+            # and not the vehicle rejecting the plan either; waiting longer cannot help.
+            raise self._fail(FinalAckLost(
                 f"{mission_type_name(mission_type)} upload: every item was sent but the final "
                 "MISSION_ACK was lost (the vehicle answered our repeat of the last item with "
                 "MAV_MISSION_ERROR); download the mission to see what it holds",
-                operation="upload",
-                step="the final MISSION_ACK",
-                seq=highest,
-                retries=retries,
-                mission_type=mission_type,
-            )
-        if result == NO_SPACE and not in_items and count > 0:
-            match = s.wait_text(CAPACITY_TEXT, since=count_sent_at)
-            capacity = int(match.group(1)) if match else None
-            if capacity or (capacity is None and (fw is None or fw.no_space_means_full)):
-                raise MissionNoSpace(
-                    mission_type=mission_type, capacity=capacity, count=count
-                ) from None
-            # Capacity 0 (or ArduPilot without its explanation): storage not initialised yet.
-            if not_ready_since is None:
-                not_ready_since = now
-            not_ready_attempts += 1
-            if now + config.not_ready_retry_s - not_ready_since > config.not_ready_timeout_s:
-                raise VehicleNotReady(
-                    mission_type=mission_type,
-                    count=count,
-                    waited_s=now - not_ready_since,
-                    attempts=not_ready_attempts,
-                )
-            s.idle_until(now + config.not_ready_retry_s)
-            count_sent_at = clock()
-            s.send(count_message)
-            last_sent = count_message
-            retries = 0
-            step_deadline = clock() + config.timeout_s
-            progress_deadline = clock() + config.stall_s
-            continue
+                operation="upload", step="the final MISSION_ACK", seq=highest,
+                retries=self.retries, mission_type=mission_type))
+        if result == NO_SPACE and not self.in_items and count > 0:
+            match = self._text_since(CAPACITY_TEXT, self._count_sent_at)
+            self._pause = ("no_space", now)
+            if match:
+                return self._end_pause(match, now)
+            self.deadline = now + self.config.statustext_grace_s
+            return []
         if result in MAYBE_NOT_OURS and highest < count - 1:
             # Maybe PX4's "busy" answer to a duplicate of our MISSION_COUNT while it goes on
             # with our transfer, or ArduPilot's DENIED to a late duplicate of an earlier
             # download's request (see module doc): decided by what the vehicle does next.
-            if held_error is None:
-                held_error = (result, highest, now + config.timeout_s, s.recent_text())
-            continue
-        if not in_items:
-            s.wait_text(re.compile("."), since=count_sent_at)  # let an explanation arrive
-        raise s.rejected(result, highest if in_items else None)
+            if self.held_error is None:
+                self.held_error = (result, highest, now + self.config.timeout_s,
+                                   self._recent_text(now))
+                self._set_deadline()
+            return []
+        # Before any request, let an explanation arrive (the ACK comes first, then the text).
+        if not self.in_items and self._text_since(_ANY_TEXT, self._count_sent_at) is None:
+            self._pause = ("reject", float(result))
+            self.deadline = now + self.config.statustext_grace_s
+            return []
+        raise self._fail(self._rejected(result, highest if self.in_items else None, now))
+
+
+_ANY_TEXT = re.compile(".")

@@ -25,13 +25,15 @@ checked.
 vehicle's mission server on a fake clock with seeded loss (the vehicle side imports the ground
 station, never the other way round).
 
-`download_items` (and so every download and readback of the client), `clear_items` and
-`set_current_item` run `DownloadTransfer` / `ClearTransfer` / `SetCurrentTransfer` through
-`run_on_link`. The upload (`mavlink_bridge._transfer_upload`) still has its blocking loop.
+`upload_items`, `download_items` (and so every upload, download and readback of the client),
+`clear_items` and `set_current_item` run `UploadTransfer` (in `mavlink_bridge._transfer_upload`)
+/ `DownloadTransfer` / `ClearTransfer` / `SetCurrentTransfer` through `run_on_link`; no
+transfer has a blocking loop of its own any more.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -505,6 +507,7 @@ def run_on_link(transfer: _Transfer, transport: Transport, *,
             transport.send(message)
         while not transfer.finished:
             if cancelled is not None and cancelled():
+                transfer.on_failure = []  # cancel() says what the vehicle is told
                 for message in transfer.cancel():
                     transport.send(message)
                 raise transfer.cancelled()
@@ -519,7 +522,8 @@ def run_on_link(transfer: _Transfer, transport: Transport, *,
                 transport.send(message)
     except BaseException:
         for message in transfer.on_failure:
-            transport.send(message)
+            with contextlib.suppress(Exception):  # the link may be what failed
+                transport.send(message)
         raise
     finally:
         router.transfer = None

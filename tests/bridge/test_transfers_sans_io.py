@@ -8,7 +8,7 @@ import math
 import pytest
 
 from mavlink_bridge import connect
-from mavlink_bridge.errors import CommandRejected, TransferTimeout
+from mavlink_bridge.errors import BridgeError, CommandRejected, TransferTimeout
 from mavlink_bridge.loopback import LoopbackAutopilot
 from mavlink_bridge.loopback.inprocess import FakeClock, in_process_server, run_in_process
 from mavlink_bridge.transfer import Target, TransferConfig, download_items
@@ -128,3 +128,23 @@ def test_a_command_transaction_checks_the_ack_of_its_own_command():
                 with pytest.raises(CommandRejected) as caught:
                     run_on_link(transfer, link)
                 assert caught.value.command == 224
+
+
+@pytest.mark.parametrize("profile", ["px4", "ardupilot"])
+def test_upload_in_process_through_loss_stores_exactly_what_was_sent(profile):
+    from mavlink_bridge._transfer_upload import UploadTransfer
+
+    stored_ok = 0
+    for seed in range(10):
+        server, store, outbox = in_process_server(profile)
+        items = waypoints(30)
+        try:
+            run_in_process(UploadTransfer(target=TARGET, items=items, firmware=profile),
+                           server, outbox, loss=0.15, seed=seed)
+        except BridgeError:
+            # A failed upload is a typed one (a lost final ACK on ArduPilot, say); anything
+            # else fails the test.
+            continue
+        assert [(i.x, i.y) for i in store.stored(0)] == [(i.x, i.y) for i in items]
+        stored_ok += 1
+    assert stored_ok >= 7
