@@ -19,6 +19,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
     from mavlink_bridge._trajectory import Trajectory
+    from mavlink_bridge._transfer_upload import UploadTransfer
     from mavlink_bridge.client import (
         DownloadResult,
         MissionClient,
@@ -72,6 +73,14 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
         set_current_item,
         upload_items,
     )
+    from mavlink_bridge.transfers import (
+        ClearTransfer,
+        CommandTransfer,
+        DownloadTransfer,
+        MessageRouter,
+        SetCurrentTransfer,
+        run_on_link,
+    )
 
 # Submodule (of this package) -> the public names it provides.
 _EXPORTS: dict[str, tuple[str, ...]] = {
@@ -121,6 +130,15 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "mission_error_for",
     ),
     "_trajectory": ("Trajectory",),
+    "_transfer_upload": ("UploadTransfer",),
+    "transfers": (
+        "ClearTransfer",
+        "CommandTransfer",
+        "DownloadTransfer",
+        "MessageRouter",
+        "SetCurrentTransfer",
+        "run_on_link",
+    ),
     "home": (
         "DEFAULT_MAX_HOME_DISTANCE_M",
         "VehiclePosition",
@@ -156,11 +174,14 @@ __all__ = [
     "DEFAULT_MAX_HOME_DISTANCE_M",
     "BridgeError",
     "BridgeValueError",
+    "ClearTransfer",
     "CommandRejected",
+    "CommandTransfer",
     "Comparison",
     "ConnectionStringError",
     "Difference",
     "DownloadResult",
+    "DownloadTransfer",
     "FinalAckLost",
     "FlightCheckError",
     "InvalidMissionItem",
@@ -168,6 +189,7 @@ __all__ = [
     "InvalidSequenceError",
     "LinkError",
     "MavlinkLink",
+    "MessageRouter",
     "MissionCancelledByVehicle",
     "MissionClient",
     "MissionDenied",
@@ -177,6 +199,7 @@ __all__ = [
     "MissionRejected",
     "MissionResultError",
     "SetCurrentResult",
+    "SetCurrentTransfer",
     "SigningConfig",
     "SigningError",
     "SigningKeyError",
@@ -190,6 +213,7 @@ __all__ = [
     "UnsupportedCommandError",
     "UnsupportedFrameError",
     "UploadResult",
+    "UploadTransfer",
     "VehicleDataError",
     "VehicleInfo",
     "VehicleNotReady",
@@ -207,6 +231,7 @@ __all__ = [
     "load_key",
     "mission_error_for",
     "parse_url",
+    "run_on_link",
     "set_current",
     "set_current_item",
     "upload_items",
