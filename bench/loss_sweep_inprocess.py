@@ -1,10 +1,12 @@
-"""Download through a lossy link, in-process on a fake clock: the loss sweep in CPU seconds.
+"""Upload and download through a lossy link, in-process on a fake clock: the loss sweep in CPU
+seconds.
 
-The sans-I/O `DownloadTransfer` (the one `download_items` and every readback use) talks to the
-loopback's mission server directly (`mavlink_bridge.loopback.inprocess.run_in_process`): each
-message packed and parsed as bytes, each direction dropping datagrams with the given
-probability (seeded), delivered 10 ms later. Simulated time jumps to the next event, so what
-takes minutes of waiting over real sockets (`bench/loss_sweep.py`) takes seconds of CPU here.
+The sans-I/O `UploadTransfer` / `DownloadTransfer` (the ones `upload_items`, `download_items`
+and every readback use) talk to the loopback's mission server directly
+(`mavlink_bridge.loopback.inprocess.run_in_process`): each message packed and parsed as bytes,
+each direction dropping datagrams with the given probability (seeded), delivered 10 ms later.
+Simulated time jumps to the next event, so what takes minutes of waiting over real sockets
+(`bench/loss_sweep.py`) takes seconds of CPU here.
 
     python bench/loss_sweep_inprocess.py                 # 0-40 % loss, 50 seeds, 100 items
     python bench/loss_sweep_inprocess.py --seeds 10 --items 50
@@ -19,13 +21,15 @@ import math
 import statistics
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(REPO))
 
-from mavlink_bridge.errors import TransferTimeout  # noqa: E402
+from mavlink_bridge._transfer_upload import UploadTransfer  # noqa: E402
+from mavlink_bridge.errors import BridgeError  # noqa: E402
 from mavlink_bridge.loopback.inprocess import (  # noqa: E402
     FakeClock,
     in_process_server,
@@ -41,25 +45,31 @@ def _items(n: int) -> tuple[MissionItem, ...]:
                              x=473977420 + 10 * i, y=85455940, z=10.0) for i in range(n))
 
 
-def sweep(profile: str, loss: float, seeds: int, n: int) -> dict:
-    complete, retries, simulated = 0, [], []
+def sweep(profile: str, operation: str, loss: float, seeds: int, n: int) -> dict:
+    complete, retries, simulated, failures = 0, [], [], Counter()
     cpu = time.process_time()
     for seed in range(seeds):
-        server, store, outbox = in_process_server(profile, {0: _items(n)})
+        items = _items(n)
+        server, store, outbox = in_process_server(
+            profile, {0: items} if operation == "download" else None)
+        transfer = (DownloadTransfer(target=Target(system=1)) if operation == "download" else
+                    UploadTransfer(target=Target(system=1), items=items, firmware=profile))
         clock = FakeClock()
         try:
-            result = run_in_process(DownloadTransfer(target=Target(system=1)), server, outbox,
-                                    clock=clock, loss=loss, seed=seed)
-        except TransferTimeout:
+            result = run_in_process(transfer, server, outbox, clock=clock, loss=loss, seed=seed)
+        except BridgeError as exc:  # a typed failure (timeout, lost final ACK), never wrong data
             simulated.append(clock.now)
+            failures[type(exc).__name__] += 1
             continue
-        if [i.x for i in result.items] != [i.x for i in store.stored(0)]:
-            raise SystemExit(f"{profile} loss {loss} seed {seed}: wrong items")
+        got = result.items if operation == "download" else store.stored(0)
+        if [i.x for i in got] != [i.x for i in items]:
+            raise SystemExit(f"{profile} {operation} loss {loss} seed {seed}: wrong items")
         complete += 1
         retries.append(result.retries)
         simulated.append(clock.now)
     return {"complete": complete, "retries": statistics.median(retries) if retries else None,
-            "simulated_s": sum(simulated), "cpu_s": time.process_time() - cpu}
+            "simulated_s": sum(simulated), "cpu_s": time.process_time() - cpu,
+            "failures": ", ".join(f"{n} {name}" for name, n in sorted(failures.items())) or "-"}
 
 
 def main(argv=None) -> int:
@@ -67,14 +77,16 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=50)
     parser.add_argument("--items", type=int, default=100)
     args = parser.parse_args(argv)
-    print(f"| firmware | loss each way | complete of {args.seeds} | median retries | "
-          "simulated s | CPU s |")
-    print("|---|---|---|---|---|---|")
+    print(f"| firmware | transfer | loss each way | complete of {args.seeds} | failures | "
+          "median retries | simulated s | CPU s |")
+    print("|---|---|---|---|---|---|---|---|")
     for profile in ("px4", "ardupilot"):
-        for loss in (0.0, 0.1, 0.2, 0.3, 0.4):
-            r = sweep(profile, loss, args.seeds, args.items)
-            print(f"| {profile} | {loss:.0%} | {r['complete']} | {r['retries']} | "
-                  f"{r['simulated_s']:.0f} | {r['cpu_s']:.2f} |")
+        for operation in ("upload", "download"):
+            for loss in (0.0, 0.1, 0.2, 0.3, 0.4):
+                r = sweep(profile, operation, loss, args.seeds, args.items)
+                print(f"| {profile} | {operation} | {loss:.0%} | {r['complete']} | "
+                      f"{r['failures']} | {r['retries']} | {r['simulated_s']:.0f} | "
+                      f"{r['cpu_s']:.2f} |")
     return 0
 
 
