@@ -192,6 +192,18 @@ class FirmwareProfile:
     takes_off_in_auto : bool
         The mission's NAV_TAKEOFF lifts the vehicle off the ground when the mission starts
         (PX4). ArduCopter needs GUIDED, a takeoff command and then AUTO.
+    mission_start_needs_armed : bool
+        ``MAV_CMD_MISSION_START`` is refused (FAILED) while disarmed (ArduCopter,
+        GCS_MAVLink_Copter).
+    item_acceptance_radius : bool
+        A NAV_WAYPOINT's param2 sets its acceptance radius (PX4); ArduCopter uses
+        WPNAV_RADIUS for every waypoint.
+    custom_mode_is_main_sub : bool
+        ``custom_mode`` is PX4's ``main_mode << 16 | sub_mode << 24`` (else a plain mode
+        number, ArduCopter).
+    mode_follows_item : bool
+        The reported mode follows the mission item being flown (PX4: AUTO.RTL for an RTL
+        item, AUTO.MISSION while landing, AUTO.LOITER once done); ArduCopter stays in AUTO.
     modes : mapping
         Role -> the mode name the vehicle reports: ``idle``, ``mission``, ``rtl``, ``land``.
     custom_modes : mapping
@@ -223,6 +235,10 @@ class FirmwareProfile:
     stray_item_answered_error: bool
     no_space_means_full: bool
     takes_off_in_auto: bool
+    mission_start_needs_armed: bool
+    item_acceptance_radius: bool
+    custom_mode_is_main_sub: bool
+    mode_follows_item: bool
     modes: Mapping[str, str]
     custom_modes: Mapping[str, int]
     firmware_version: int
@@ -281,6 +297,10 @@ PX4 = FirmwareProfile(
     stray_item_answered_error=False,
     no_space_means_full=True,
     takes_off_in_auto=True,
+    mission_start_needs_armed=False,
+    item_acceptance_radius=True,
+    custom_mode_is_main_sub=True,
+    mode_follows_item=True,
     modes=MappingProxyType({"idle": "AUTO.LOITER", "mission": "AUTO.MISSION",
                             "rtl": "AUTO.RTL", "land": "AUTO.LAND"}),
     custom_modes=MappingProxyType({}),
@@ -314,6 +334,10 @@ ARDUPILOT = FirmwareProfile(
     stray_item_answered_error=True,
     no_space_means_full=False,
     takes_off_in_auto=False,
+    mission_start_needs_armed=True,
+    item_acceptance_radius=False,
+    custom_mode_is_main_sub=False,
+    mode_follows_item=False,
     modes=MappingProxyType({"idle": "STABILIZE", "mission": "AUTO", "rtl": "RTL",
                             "land": "LAND"}),
     custom_modes=MappingProxyType({"guided": 4, "auto": 3}),

@@ -143,11 +143,9 @@ def test_the_loopback_vehicle_imports_neither_the_planner_nor_the_application():
 
 
 
-# Firmware differences live in missions.firmware (one FirmwareProfile per autopilot). The
-# loopback's flight model still branches on its profile name: it is being reworked in parallel
-# (PX4 tracking envelope) and moves onto the profile's mode tables after that lands.
+# Firmware differences live in missions.firmware (one FirmwareProfile per autopilot).
 FIRMWARE_NAMES = frozenset({"px4", "ardupilot"})
-FIRMWARE_COMPARISONS_ALLOWED = {"missions.firmware", "mavlink_bridge.loopback.flight"}
+FIRMWARE_COMPARISONS_ALLOWED = {"missions.firmware"}
 
 
 def _firmware_name_comparisons(path: Path) -> list[int]:
@@ -177,6 +175,9 @@ def test_nothing_outside_the_firmware_profile_compares_firmware_names():
     assert found == {}
 
 
-def test_the_firmware_name_scan_finds_a_comparison():
-    # The scan is not vacuous: the exempt flight model does compare names.
-    assert _firmware_name_comparisons(REPO / "mavlink_bridge" / "loopback" / "flight.py")
+def test_the_firmware_name_scan_finds_a_comparison(tmp_path):
+    # The scan is not vacuous: each way of writing the comparison is found.
+    source = tmp_path / "sample.py"
+    source.write_text('if fw == "px4":\n    pass\nok = name in ("px4", "ardupilot")\n'
+                      'other = "ArduPilot" != label\nfine = {"px4": 1}["px4"]\n')
+    assert _firmware_name_comparisons(source) == [1, 3, 4]

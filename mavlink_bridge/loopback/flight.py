@@ -60,6 +60,7 @@ from mavlink_bridge.loopback.vehicle import (
     HeartbeatState,
     MissionStore,
 )
+from missions.firmware import FIRMWARES, profile_of, stored_param
 from missions.items import Command, Frame, MissionItem, MissionType
 from missions.mission import HomePosition
 
@@ -186,7 +187,7 @@ class FlightParams:
     record_period_s: float = 0.05
 
     def __post_init__(self) -> None:
-        if self.profile not in ("px4", "ardupilot"):
+        if self.profile not in FIRMWARES:
             raise BridgeValueError(f"profile must be 'px4' or 'ardupilot', got {self.profile!r}")
         for name in (
             "cruise_speed_m_s",
@@ -242,7 +243,8 @@ class FlightSimulator:
         self._armed = False
         self._mission_mode = False  # PX4 AUTO.MISSION / ArduCopter AUTO selected
         self._phase = _Phase.IDLE
-        self._mode_name = "AUTO.LOITER" if p.profile == "px4" else "STABILIZE"
+        self._fw = profile_of(p.profile)  # modes, numbering, quirks (missions.firmware)
+        self._mode_name = self._fw.modes["idle"]
         self._pos = [0.0, 0.0, 0.0]  # east, north, up (metres from home)
         self._vel = [0.0, 0.0, 0.0]
         self._speed = min(p.cruise_speed_m_s, p.max_speed_m_s)
@@ -272,7 +274,7 @@ class FlightSimulator:
         base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self._armed:
             base |= MAV_MODE_FLAG_SAFETY_ARMED
-        if self.params.profile == "px4":
+        if self._fw.custom_mode_is_main_sub:
             custom = PX4_MODES[self._mode_name]
             if self._mode_name.startswith("AUTO"):
                 # PX4 reports auto modes with the auto, guided and stabilize flags set.
@@ -295,7 +297,7 @@ class FlightSimulator:
         if command == _CMD_MISSION_START:
             return self._mission_start(first=int(p[0]), last=int(p[1]), missions=missions)
         if command == _CMD_DO_SET_MODE:
-            if self.params.profile == "px4":
+            if self._fw.custom_mode_is_main_sub:
                 return self._set_mode_px4(int(p[1]), int(p[2]), missions)
             return self._set_mode_ardupilot(int(p[1]), missions)
         if command == _CMD_NAV_RTL:
@@ -305,7 +307,7 @@ class FlightSimulator:
         return None
 
     def on_set_mode(self, base_mode: int, custom_mode: int, missions: MissionStore) -> int | None:
-        if self.params.profile == "px4":
+        if self._fw.custom_mode_is_main_sub:
             return self._set_mode_px4(
                 (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF, missions
             )
@@ -411,15 +413,15 @@ class FlightSimulator:
             self._phase = _Phase.IDLE
             self._target = None
             self._mission_mode = False
-            if self.params.profile == "px4":
-                self._mode_name = "AUTO.LOITER"
+            if self._fw.mode_follows_item:
+                self._mode_name = self._fw.modes["idle"]
 
     def _mission_start(self, *, first: int, last: int, missions: MissionStore) -> int:
         items = missions.stored(MissionType.MISSION)
-        first_real = 1 if self.params.profile == "ardupilot" else 0
+        first_real = self._fw.first_real_seq
         if len(items) <= first_real:
             return _RESULT_DENIED  # no mission to fly
-        if self.params.profile == "ardupilot" and not self._armed:
+        if self._fw.mission_start_needs_armed and not self._armed:
             # ArduCopter answers MISSION_START only when armed (GCS_MAVLink_Copter).
             return _RESULT_FAILED
         if first == 0 and last == 0 and self._running():
@@ -482,7 +484,7 @@ class FlightSimulator:
     def _resume_seq(self, missions: MissionStore) -> int:
         """Where a mission (re)starts: the current item, or the first one after a finished run
         of the same upload (both stacks restart a completed mission from the beginning)."""
-        first_real = 1 if self.params.profile == "ardupilot" else 0
+        first_real = self._fw.first_real_seq
         same_upload = missions.version(MissionType.MISSION) == self._mission_version
         if self._mission_complete and same_upload:
             return first_real
@@ -494,7 +496,7 @@ class FlightSimulator:
 
     def _enter_mission(self, start: int, missions: MissionStore) -> None:
         self._mission_mode = True
-        self._mode_name = "AUTO.MISSION" if self.params.profile == "px4" else "AUTO"
+        self._mode_name = self._fw.modes["mission"]
         self._phase = _Phase.MISSION
         self._mission_complete = False
         self._items = missions.stored(MissionType.MISSION)
@@ -517,7 +519,7 @@ class FlightSimulator:
         if not self._armed or self.landed:
             return _RESULT_DENIED
         self._mission_mode = False
-        self._mode_name = "AUTO.RTL" if self.params.profile == "px4" else "RTL"
+        self._mode_name = self._fw.modes["rtl"]
         self._start_rtl(seq=-1)
         return _RESULT_ACCEPTED
 
@@ -525,7 +527,7 @@ class FlightSimulator:
         if not self._armed or self.landed:
             return _RESULT_DENIED
         self._mission_mode = False
-        self._mode_name = "AUTO.LAND" if self.params.profile == "px4" else "LAND"
+        self._mode_name = self._fw.modes["land"]
         e, n, _ = self._pos
         self._phase = _Phase.LAND
         self._target = NavTarget(
@@ -563,7 +565,7 @@ class FlightSimulator:
 
     def _acceptance_radius(self, item: MissionItem | None) -> float:
         p = self.params
-        if p.profile == "px4" and item is not None and item.param2 > 0.01:
+        if self._fw.item_acceptance_radius and item is not None and item.param2 > 0.01:
             return float(item.param2)
         return p.acceptance_radius_m
 
@@ -584,7 +586,7 @@ class FlightSimulator:
     def _begin_item(self, seq: int, missions: MissionStore) -> None:
         """Start executing item `seq`; non-navigation items run at once and are skipped."""
         items = self._items
-        first_real = 1 if self.params.profile == "ardupilot" else 0
+        first_real = self._fw.first_real_seq
         while True:
             end = len(items) if self._last_seq is None else min(len(items), self._last_seq + 1)
             if seq >= end or seq < first_real:
@@ -624,8 +626,9 @@ class FlightSimulator:
         elif command == Command.NAV_WAYPOINT:
             kind = "waypoint"
             hold = float(item.param1)
-            if self.params.profile == "ardupilot":
-                hold = float(int(hold))  # ArduCopter holds whole seconds only
+            how = (self._fw.param_rule(MissionType.MISSION, command, True) or {}).get(1, "f")
+            if how != "f":
+                hold = stored_param(how, hold)  # ArduCopter holds whole seconds only
         elif command == Command.NAV_LAND:
             # Approach the landing point at the current altitude, then descend.
             kind, up = "land", self._pos[2]
@@ -633,8 +636,8 @@ class FlightSimulator:
             kind = "loiter"
         else:  # NAV_RETURN_TO_LAUNCH
             self._start_rtl(seq=self._seq if self._seq is not None else -1)
-            if self.params.profile == "px4":
-                self._mode_name = "AUTO.RTL"
+            if self._fw.mode_follows_item:
+                self._mode_name = self._fw.modes["rtl"]
             return
         radius = self._acceptance_radius(item) if kind in ("waypoint", "loiter") else 0.3
         target = NavTarget(
@@ -644,8 +647,8 @@ class FlightSimulator:
         target.v_end = self._corner_speed(target)
         self._target = target
         self._hold_left = None
-        if kind == "land" and self.params.profile == "px4":
-            self._mode_name = "AUTO.MISSION"
+        if kind == "land" and self._fw.mode_follows_item:
+            self._mode_name = self._fw.modes["mission"]
 
     def _mark_reached(self, seq: int) -> None:
         if seq >= 0:
@@ -667,8 +670,8 @@ class FlightSimulator:
         # stays in AUTO and holds position.
         e, n, u = self._pos
         self._phase = _Phase.IDLE
-        if self.params.profile == "px4":
-            self._mode_name = "AUTO.LOITER"
+        if self._fw.mode_follows_item:
+            self._mode_name = self._fw.modes["idle"]
         if u > 0.05:
             self._target = NavTarget(
                 kind="loiter", seq=-1, east=e, north=n, up=u, radius=0.0, hold_s=0.0,
