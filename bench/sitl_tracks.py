@@ -72,10 +72,10 @@ from sitl_process import (  # noqa: E402  (the sitl tier's launcher: one for bot
 )
 
 from mavlink_bridge import MissionClient, connect  # noqa: E402
-from mavlink_bridge._fly import ardupilot_params  # noqa: E402
 from mavlink_bridge._mavlink import mavlink  # noqa: E402
 from mavlink_bridge.errors import CommandRejected, TransferTimeout  # noqa: E402
 from mavlink_bridge.external_flight import _Flight, fly_uploaded_mission  # noqa: E402
+from missionctl._fly import ardupilot_params  # noqa: E402
 from missions import (  # noqa: E402
     ChangeSpeed,
     GeoReference,
