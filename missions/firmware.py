@@ -7,8 +7,8 @@ A profile holds, for PX4 (``"px4"``) and ArduPilot / ArduCopter (``"ardupilot"``
 - storage and readback rules: what the firmware keeps of an uploaded item, per mission type,
   command and param (``param_rules``), which commands keep a location, how fence and rally
   items read back. The loopback vehicle's ``readback="firmware"`` model and the verifier's
-  tolerances both read these tables; the recorded PX4 1.15.2 transcripts
-  (``tests/data/transcripts``) are the independent check of them
+  tolerances both read these tables; the recorded PX4 1.15.2 and ArduCopter 4.7.0-dev
+  transcripts (``tests/data/transcripts``) are the independent check of them
   (``tests/bridge/test_firmware_transcripts.py``);
 - protocol quirks seen on the real firmware (SITL): PX4 refuses ``MAV_CMD_DO_SET_MISSION_CURRENT``,
   ArduCopter answers ``MISSION_CLEAR_ALL`` for mission type 255 with MAV_MISSION_UNSUPPORTED, ...;

@@ -3,7 +3,8 @@
 Used by the loopback autopilot's ``readback="firmware"`` mode. Each function maps an uploaded
 `MissionItem` to the one the firmware sends back. The per-command param rules are the
 firmware profile's (`missions.firmware`), the same tables the verifier tolerates; the recorded
-PX4 transcripts check them (``tests/bridge/test_firmware_transcripts.py``). Following
+PX4 and ArduCopter transcripts check them (``tests/bridge/test_firmware_transcripts.py``).
+Following
 
 - PX4 ``mavlink_mission.cpp``: ``parse_mavlink_mission_item`` keeps, for positional commands,
   only the params it uses (NAV_WAYPOINT: hold time, acceptance radius, yaw), stores yaw as
