@@ -62,7 +62,7 @@ NOT_MEASURED = _warthog.NOT_MEASURED
 # planner has them) calls the clearance function too, which is billed to "audit".
 STAGES = {
     "reduce_path": "reduction",
-    "_reduce_points": "reduction",
+    "reduce_points": "reduction",
     "polyline_clearance_m": "audit",
     "_route_clearance_m": "audit",  # the final audit of the planner's own points
     "_centre": "centring",

@@ -237,13 +237,16 @@ class StageProgress:
 
     A stage that ends within `quiet_s` is never mentioned (small maps stay silent). A longer
     one is shown: on a terminal as one line redrawn every `redraw_s` ("plan: inflating
-    obstacles, 3 s"), otherwise as a line when it passes `quiet_s` and again every
-    `period_s`. `start` runs `tick` from a daemon thread; `close` stops it. With `verbose`,
-    each stage's start is a line of its own.
+    obstacles, 42 %, 3 s"), otherwise as a line when it passes `quiet_s` and again every
+    `period_s`. The percentage is the running stage's completed fraction, as last reported
+    through `fraction` (the planner reports it about every 0.25 s from its sliced kernels,
+    see `planner._progress`); a stage that reports none shows the elapsed time only.
+    `start` runs `tick` from a daemon thread; `close` stops it. With `verbose`, each stage's
+    start is a line of its own.
     """
 
     quiet_s = 2.0
-    period_s = 10.0
+    period_s = 5.0
     redraw_s = 0.25
 
     def __init__(self, label: str, stream: TextIO | None = None, *,
@@ -256,6 +259,7 @@ class StageProgress:
         self.enabled = enabled
         self.verbose = verbose
         self.stage: str | None = None
+        self.done: float | None = None
         self._since = clock()
         self._last_line: float | None = None
         self._drawn = False
@@ -267,11 +271,18 @@ class StageProgress:
         with self._lock:
             self._end_line()
             self.stage = stage
+            self.done = None
             self._since = self.clock()
             self._last_line = None
             if self.enabled and self.verbose:
                 self.stream.write(f"{self.label}: {_STAGE_WORDS.get(stage, stage)}\n")
                 self.stream.flush()
+
+    def fraction(self, done: float) -> None:
+        """The running stage's completed fraction (0..1), from the planning thread; shown at
+        once if the display is due (`tick`), else by the next tick."""
+        self.done = min(max(float(done), 0.0), 1.0)
+        self.tick()
 
     def tick(self) -> None:
         with self._lock:
@@ -281,7 +292,10 @@ class StageProgress:
             running = now - self._since
             if running < self.quiet_s:
                 return
-            text = f"{self.label}: {_STAGE_WORDS.get(self.stage, self.stage)}, {running:.0f} s"
+            words = _STAGE_WORDS.get(self.stage, self.stage)
+            done = self.done
+            share = "" if done is None else f"{100.0 * done:.0f} %, "
+            text = f"{self.label}: {words}, {share}{running:.0f} s"
             if self.tty:
                 self.stream.write(f"\r{text}\033[K")
                 self._drawn = True

@@ -532,14 +532,18 @@ def _plan_core(scenario: Scenario, mode: str | None = None, grid=None, *,
     drone = planner.DroneSpec(
         radius_m=scenario.drone.radius_m, safety_margin_m=scenario.drone.safety_margin_m
     )
+    # An `on_stage` with a `fraction(done)` method (missionctl's StageProgress) also hears
+    # how far the running stage got.
+    fraction = getattr(on_stage, "fraction", None)
     _stage(on_stage, "inflate")
     t = time.perf_counter()
-    inflated = planner.inflate(grid, drone, mode=mode or scenario.mode, edge=scenario.edge)
+    inflated = planner.inflate(grid, drone, mode=mode or scenario.mode, edge=scenario.edge,
+                               progress=fraction)
     timings["inflate"] = time.perf_counter() - t
     _stage(on_stage, "plan")
     t = time.perf_counter()
     start, goals = scenario.route_cells()
-    legs = plan_legs(inflated, start, goals)
+    legs = plan_legs(inflated, start, goals, progress=fraction)
     timings["plan"] = time.perf_counter() - t
     return grid, drone, inflated, legs, timings
 

@@ -19,7 +19,7 @@ and every clamp that could matter is reported in `Mission.notes`.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -149,8 +149,12 @@ def plan_legs(
     inflated: planner.InflatedGrid,
     start: tuple[int, int],
     goals: Sequence[tuple[int, int]],
+    *,
+    progress: Callable[[float], None] | None = None,
 ) -> tuple[planner.GridPath, ...]:
     """Plan start -> g1 -> g2 ... leg by leg on the same inflated grid.
+
+    `progress`, if given, is called with the fraction of the legs planned after each one.
 
     Raises the planner's errors (`planner.NoPathError`, `planner.EndpointError`) for the
     first leg that fails; they name that leg's start and goal.
@@ -163,6 +167,8 @@ def plan_legs(
     for goal in targets:
         legs.append(planner.plan_path(inflated, here, goal))
         here = goal
+        if progress is not None:
+            progress(len(legs) / len(targets))
     return tuple(legs)
 
 

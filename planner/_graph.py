@@ -120,44 +120,80 @@ def merge_tree_open(width, height, clearance, seed, order, open_loops, base, edg
     joining neighbour, so tree pointers in a region with traversable cells always lead to
     one. At the end every region still without a traversable cell opens its peak.
     """
+    uf, tree, has_trav, peak, trav, opened = merge_tree_init(width, height)
+    merge_tree_seed(width, seed, base, uf, tree, has_trav, peak, trav, opened, 0, seed.size)
+    merge_tree_roots(seed, uf, has_trav, peak, 0, seed.size)
+    merge_tree_steps(width, height, clearance, order, 0, order.size, open_loops, edge_open,
+                     uf, tree, has_trav, peak, trav, opened)
+    merge_tree_finish(width, height, clearance, order, uf, has_trav, peak, trav, opened)
+    return trav, opened
+
+
+@njit(cache=True)
+def merge_tree_init(width, height):
+    """The merge tree's state arrays (`merge_tree_open`), unfilled: ``(uf, tree, has_trav,
+    peak, trav, opened)``. `merge_tree_seed` fills them, then `merge_tree_roots`."""
     n = width * height
-    uf = np.full(n, -1, dtype=np.int32)
-    tree = np.full(n, -1, dtype=np.int32)
-    has_trav = np.zeros(n, dtype=np.bool_)
-    peak = np.full(n, -1, dtype=np.int32)
-    trav = seed.copy()
-    opened = np.full(n, base)
-    # Seed cells: their own regions (4-connected), all traversable, tree roots.
-    for i in range(n):
-        if seed[i]:
-            uf[i] = i
-            tree[i] = i
-    for i in range(n):
+    uf = np.empty(n, dtype=np.int32)
+    tree = np.empty(n, dtype=np.int32)
+    has_trav = np.empty(n, dtype=np.bool_)
+    peak = np.empty(n, dtype=np.int32)
+    trav = np.empty(n, dtype=np.bool_)
+    opened = np.empty(n, dtype=np.float64)
+    return uf, tree, has_trav, peak, trav, opened
+
+
+@njit(cache=True)
+def merge_tree_seed(width, seed, base, uf, tree, has_trav, peak, trav, opened, lo, hi):
+    """Fill the state of cells ``lo..hi-1`` (flat) and join the seed cells among them into
+    their regions (4-connected), all traversable, tree roots. Run over consecutive ranges
+    in order: a cell joins its left and upper neighbours, already placed."""
+    for i in range(lo, hi):
+        has_trav[i] = False
+        peak[i] = -1
+        trav[i] = seed[i]
+        opened[i] = base
         if not seed[i]:
+            uf[i] = -1
+            tree[i] = -1
             continue
+        uf[i] = i
+        tree[i] = i
         x = i % width
-        y = i // width
         if x > 0 and seed[i - 1]:
             a = _find(uf, i)
             b = _find(uf, i - 1)
             if a != b:
                 uf[a] = b
-        if y > 0 and seed[i - width]:
+        if i >= width and seed[i - width]:
             a = _find(uf, i)
             b = _find(uf, i - width)
             if a != b:
                 uf[a] = b
-    for i in range(n):
+
+
+@njit(cache=True)
+def merge_tree_roots(seed, uf, has_trav, peak, lo, hi):
+    """After `merge_tree_seed` over every cell: mark the seed regions' roots among cells
+    ``lo..hi-1`` as traversable regions (their own peaks)."""
+    for i in range(lo, hi):
         if seed[i] and uf[i] == i:
             has_trav[i] = True
             peak[i] = i
+
+
+@njit(cache=True)
+def merge_tree_steps(width, height, clearance, order, lo, hi, open_loops, edge_open, uf, tree,
+                     has_trav, peak, trav, opened):
+    """Add ``order[lo:hi]`` to the merge tree (`merge_tree_open`), updating its state in
+    place. Consecutive ranges give exactly the one-call result."""
     nb = np.empty(4, dtype=np.int64)
     nb_ok = np.zeros(4, dtype=np.bool_)
     comp = np.empty(4, dtype=np.int64)
     roots = np.empty(4, dtype=np.int64)
     nb_root = np.empty(4, dtype=np.int64)
     reps = np.empty(4, dtype=np.int64)
-    for p in order:
+    for p in order[lo:hi]:
         x = p % width
         y = p // width
         cp = clearance[p]
@@ -270,6 +306,12 @@ def merge_tree_open(width, height, clearance, seed, order, open_loops, base, edg
             uf[roots[j]] = p
         has_trav[p] = any_trav
         peak[p] = new_peak
+
+
+@njit(cache=True)
+def merge_tree_finish(width, height, clearance, order, uf, has_trav, peak, trav, opened):
+    """After every cell of `order` was added: open the peak plateau of every region that
+    never met a traversable cell (`merge_tree_open`)."""
     # Regions that never met a traversable cell (nowhere in them is the full margin): open
     # the plateau around their peak, i.e. the 4-connected cells of the region as clear as
     # the peak. In a corridor of constant width narrower than 2 D that is its whole centre
@@ -304,7 +346,6 @@ def merge_tree_open(width, height, clearance, seed, order, open_loops, base, edg
                             opened[w] = clearance[q]
                             top += 1
                             stack[top] = w
-    return trav, opened
 
 
 @njit(cache=True)

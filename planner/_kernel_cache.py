@@ -22,8 +22,9 @@ __all__ = ["kernels_cached", "plan_kernels"]
 # compiles (and caches) the helpers it calls with it. Looked up by name, so the list says
 # what a plan runs without importing those modules here.
 _PLAN_KERNELS = {
-    "planner.distance": ("_exact_square_edt",),
-    "planner._graph": ("descending_order", "merge_tree_open"),
+    "planner.distance": ("_edt_columns", "_edt_rows"),
+    "planner._graph": ("descending_order", "merge_tree_init", "merge_tree_seed",
+                       "merge_tree_roots", "merge_tree_steps", "merge_tree_finish"),
     "planner._jps_kernel": ("jps_kernel",),
     "planner._reduction_kernels": ("reduce_points", "check_cells", "candidates"),
     "planner._clearance_kernels": ("polyline_clearance",),

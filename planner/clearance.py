@@ -11,19 +11,16 @@ closer than c to an obstacle square anywhere along it - the property cell-centre
 give (a step between two safe cell centres can pass closer to an obstacle corner than either).
 
 The exact cell-centre clearance field a query needs is computed once per (grid, edge) in O(cells)
-and cached while the grid lives.
+and kept by the grid (`planner.motion`: an InflatedGrid brings the one its inflation computed).
 """
 
 from __future__ import annotations
 
-import threading
-import weakref
-from collections import OrderedDict
-
 import numpy as np
 
-from planner import _clearance_kernels as _k
+from planner.distance import EDGES
 from planner.grid import OccupancyGrid
+from planner.motion import MotionChecker, motion_checker
 
 __all__ = [
     "EDGES",
@@ -34,63 +31,26 @@ __all__ = [
     "segment_clears",
 ]
 
-EDGES = ("open", "wall")
 
-# A few fields at most: one per live (grid, edge); each is one float64 per cell.
-_CACHE_SIZE = 4
-_cache: OrderedDict[tuple[int, bool], tuple[weakref.ref, np.ndarray]] = OrderedDict()
-_cache_lock = threading.Lock()
-
-
-def _resolve(grid, edge: str | None) -> tuple[OccupancyGrid, bool]:
-    """Accept an OccupancyGrid or anything with ``.grid`` and ``.edge`` (an InflatedGrid)."""
+def _resolve(grid, edge: str | None) -> MotionChecker:
+    """The motion checker for an OccupancyGrid, or for anything with ``.grid`` and ``.edge``
+    (an InflatedGrid: its own checker, `InflatedGrid.motion`, unless another edge is asked
+    for)."""
     if not isinstance(grid, OccupancyGrid):
         inner = getattr(grid, "grid", None)
         if not isinstance(inner, OccupancyGrid):
             raise TypeError(f"expected an OccupancyGrid or InflatedGrid, got {type(grid).__name__}")
+        own = getattr(grid, "edge", "open")
         if edge is None:
-            edge = getattr(grid, "edge", "open")
+            edge = own
+        if edge == own and isinstance(getattr(type(grid), "motion", None), property):
+            return grid.motion
         grid = inner
     if edge is None:
         edge = "open"
     if edge not in EDGES:
         raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
-    return grid, edge == "wall"
-
-
-def _field(grid: OccupancyGrid, wall: bool) -> np.ndarray:
-    """Cell-centre clearance in cells, cached by the identity of the (read-only) blocked array."""
-    blocked = grid.blocked
-    key = (id(blocked), wall)
-    with _cache_lock:
-        hit = _cache.get(key)
-        if hit is not None and hit[0]() is blocked:
-            _cache.move_to_end(key)
-            return hit[1]
-    field = _k.centre_clearance_cells(blocked, wall)
-    field.setflags(write=False)
-    with _cache_lock:
-        _cache[key] = (weakref.ref(blocked), field)
-        _cache.move_to_end(key)
-        while len(_cache) > _CACHE_SIZE:
-            _cache.popitem(last=False)
-    return field
-
-
-def _adopt_field(grid: OccupancyGrid, wall: bool, field_cells: np.ndarray) -> None:
-    """Seed the cache with an exact centre field (cells) computed elsewhere.
-
-    `planner.inflation` already holds the same exact field (`planner.distance`); adopting it
-    saves every query on that grid one full-map transform.
-    """
-    field = np.ascontiguousarray(field_cells, dtype=np.float64)
-    field.setflags(write=False)
-    blocked = grid.blocked
-    with _cache_lock:
-        _cache[(id(blocked), wall)] = (weakref.ref(blocked), field)
-        _cache.move_to_end((id(blocked), wall))
-        while len(_cache) > _CACHE_SIZE:
-            _cache.popitem(last=False)
+    return motion_checker(grid, edge)
 
 
 def _points(points_xy, name: str) -> np.ndarray:
@@ -125,8 +85,8 @@ def centre_clearance_m(grid, edge: str | None = None) -> np.ndarray:
     ndarray of float64, shape (height, width)
         0 on blocked cells; ``inf`` everywhere if nothing is blocked and the edge is open.
     """
-    occ, wall = _resolve(grid, edge)
-    out = _field(occ, wall) * occ.resolution_m
+    checker = _resolve(grid, edge)
+    out = checker.centre_cells * checker.resolution_m
     out.setflags(write=False)
     return out
 
@@ -154,9 +114,9 @@ def point_clearance_m(grid, points_xy, edge: str | None = None) -> np.ndarray:
     >>> point_clearance_m(g, [[0.0, 0.0], [1.25, 0.0]]).tolist()
     [3.0, 0.5]
     """
-    occ, wall = _resolve(grid, edge)
+    checker = _resolve(grid, edge)
     pts = _points(points_xy, "points_xy")
-    return _k.points_clearance(occ.blocked, _field(occ, wall), wall, pts) * occ.resolution_m
+    return checker.point_clearance_cells(pts) * checker.resolution_m
 
 
 def segment_clearance_m(grid, a_xy, b_xy, edge: str | None = None) -> float:
@@ -174,11 +134,10 @@ def segment_clearance_m(grid, a_xy, b_xy, edge: str | None = None) -> float:
     float
         ``inf`` when nothing is blocked and the edge is open.
     """
-    occ, wall = _resolve(grid, edge)
+    checker = _resolve(grid, edge)
     ax, ay = _point(a_xy, "a_xy")
     bx, by = _point(b_xy, "b_xy")
-    d = _k.segment_clearance(occ.blocked, _field(occ, wall), wall, ax, ay, bx, by)
-    return float(d * occ.resolution_m)
+    return checker.segment_clearance_cells(ax, ay, bx, by) * checker.resolution_m
 
 
 def segment_clears(grid, a_xy, b_xy, required_m: float, edge: str | None = None) -> bool:
@@ -202,17 +161,13 @@ def segment_clears(grid, a_xy, b_xy, required_m: float, edge: str | None = None)
     -------
     bool
     """
-    occ, wall = _resolve(grid, edge)
+    checker = _resolve(grid, edge)
     ax, ay = _point(a_xy, "a_xy")
     bx, by = _point(b_xy, "b_xy")
     required = float(required_m)
     if not np.isfinite(required) or required < 0:
         raise ValueError(f"required_m must be a finite number >= 0, got {required_m!r}")
-    return bool(
-        _k.segment_clears(
-            occ.blocked, _field(occ, wall), wall, ax, ay, bx, by, required / occ.resolution_m
-        )
-    )
+    return checker.segment_clears(ax, ay, bx, by, required / checker.resolution_m)
 
 
 def polyline_clearance_m(grid, points_xy, edge: str | None = None) -> float:
@@ -229,19 +184,8 @@ def polyline_clearance_m(grid, points_xy, edge: str | None = None) -> float:
     -------
     float
     """
-    occ, wall = _resolve(grid, edge)
+    checker = _resolve(grid, edge)
     pts = _points(points_xy, "points_xy")
     if pts.shape[0] == 0:
         raise ValueError("points_xy must hold at least one point")
-    d = _k.polyline_clearance(occ.blocked, _field(occ, wall), wall, pts)
-    return float(d * occ.resolution_m)
-
-
-def _route_clearance_m(inflated, points: np.ndarray) -> float:
-    """`polyline_clearance_m` for a route the planner built (an InflatedGrid and float64
-    points it made itself): the same exact audit without re-validating its inputs."""
-    occ = inflated.grid
-    wall = inflated.edge == "wall"
-    pts = np.ascontiguousarray(points, dtype=np.float64)
-    return float(_k.polyline_clearance(occ.blocked, _field(occ, wall), wall, pts)
-                 * occ.resolution_m)
+    return checker.polyline_clearance_cells(pts) * checker.resolution_m

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from planner._progress import Progress, run_sliced, span
+
 __all__ = ["EDGES", "ClearanceField", "clearance_field"]
 
 EDGES = ("open", "wall")
@@ -68,7 +70,8 @@ class ClearanceField:
 
 
 def clearance_field(
-    blocked: np.ndarray, resolution_m: float = 1.0, edge: str = "open", *, nearest: bool = False
+    blocked: np.ndarray, resolution_m: float = 1.0, edge: str = "open", *, nearest: bool = False,
+    progress: Progress | None = None,
 ) -> ClearanceField:
     """Exact distance from each cell centre to the nearest blocked square.
 
@@ -83,6 +86,9 @@ def clearance_field(
         counts as blocked, so clearance never exceeds the distance to the edge.
     nearest : bool
         Also return the nearest blocked cell of every cell.
+    progress : callable(fraction), optional
+        Called with the completed fraction (0..1] while the transform runs, about every
+        0.25 s (see `planner._progress`); without it the transform is one compiled call.
 
     Returns
     -------
@@ -117,7 +123,15 @@ def clearance_field(
     near_x = np.empty((height, width), dtype=np.int32)
     near_y = np.empty((height, width), dtype=np.int32)
     clearance = np.empty((height, width), dtype=np.float64)
-    _exact_square_edt(blocked, key, near_x, near_y, clearance, 0.5 * float(resolution_m))
+    # Columns first (about a sixth of the work), then rows; both split into slices when
+    # `progress` wants to hear how far they got.
+    col_row = np.empty((height, width), dtype=np.int32)
+    half_res = 0.5 * float(resolution_m)
+    run_sliced(width, lambda lo, hi: _edt_columns(blocked, col_row, lo, hi),
+               span(progress, 0.0, 0.15), unit=height)
+    run_sliced(height, lambda lo, hi: _edt_rows(col_row, key, near_x, near_y, clearance,
+                                                 half_res, lo, hi),
+               span(progress, 0.15, 1.0), unit=width)
     if pad:
         key = key[1:-1, 1:-1]
         near_x = near_x[1:-1, 1:-1]
@@ -184,23 +198,33 @@ def _envelope(g, g_col, sites, width, best, best_site, v, z):
 
 
 @njit(cache=True)
-def _exact_square_edt(blocked, key, near_x, near_y, clearance, half_res):
-    height, width = blocked.shape
-    # Column pass: nearest blocked row in the same column, from above and from below.
-    col_row = np.full((height, width), -1, dtype=np.int32)
-    last = np.full(width, -1, dtype=np.int64)
+def _edt_columns(blocked, col_row, x0, x1):
+    """Column pass over columns ``[x0, x1)``: the nearest blocked row in the same column,
+    from above and from below (-1: none). Columns are independent, so any split works."""
+    height = blocked.shape[0]
+    span = x1 - x0
+    last = np.full(span, -1, dtype=np.int64)
     for y in range(height):
-        for x in range(width):
+        for i in range(span):
+            x = x0 + i
             if blocked[y, x]:
-                last[x] = y
-            col_row[y, x] = last[x]
+                last[i] = y
+            col_row[y, x] = last[i]
     last[:] = -1
     for y in range(height - 1, -1, -1):
-        for x in range(width):
+        for i in range(span):
+            x = x0 + i
             if blocked[y, x]:
-                last[x] = y
-            if last[x] >= 0 and (col_row[y, x] < 0 or last[x] - y < y - col_row[y, x]):
-                col_row[y, x] = last[x]
+                last[i] = y
+            if last[i] >= 0 and (col_row[y, x] < 0 or last[i] - y < y - col_row[y, x]):
+                col_row[y, x] = last[i]
+
+
+@njit(cache=True)
+def _edt_rows(col_row, key, near_x, near_y, clearance, half_res, y0, y1):
+    """Row pass over rows ``[y0, y1)`` (after `_edt_columns` over every column). Rows are
+    independent, so any split works."""
+    width = col_row.shape[1]
     f = np.empty(width, dtype=np.int64)
     g = np.empty(width + 1, dtype=np.int64)
     g_col = np.empty(width + 1, dtype=np.int64)
@@ -208,7 +232,7 @@ def _exact_square_edt(blocked, key, near_x, near_y, clearance, half_res):
     best_site = np.empty(width, dtype=np.int64)
     v = np.empty(width + 2, dtype=np.int64)
     z = np.empty(width + 2, dtype=np.float64)
-    for y in range(height):
+    for y in range(y0, y1):
         for x in range(width):
             r = col_row[y, x]
             if r < 0:

@@ -7,19 +7,73 @@ MovingAI files do; arrays are indexed ``[y, x]``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import threading
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import numpy as np
 
 from planner.errors import DroneSpecError
 
-__all__ = ["DroneSpec", "OccupancyGrid"]
+__all__ = ["DerivedCache", "DroneSpec", "OccupancyGrid"]
+
+_T = TypeVar("_T")
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
     array = np.ascontiguousarray(array)
     array.setflags(write=False)
     return array
+
+
+class DerivedCache:
+    """Values computed from one read-only object, built on first use and kept with it.
+
+    A grid (or an inflated grid) holds one: its exact clearance field and motion checker
+    (`planner.motion`), its search engines and sub-cell passages (`planner.planning`) live
+    there and go when the object goes - no module-level table keyed by ``id()``. Builds run
+    under the object's lock (re-entrant: a build may ask for another value), so concurrent
+    first queries build once. Not copied by pickling or `copy` (rebuilt on use).
+
+    Examples
+    --------
+    >>> cache = DerivedCache()
+    >>> cache.get("answer", lambda: 42), cache.get("answer", lambda: 0)
+    (42, 42)
+    """
+
+    __slots__ = ("_lock", "_values")
+
+    def __init__(self) -> None:
+        self._lock = threading.RLock()
+        self._values: dict[Hashable, Any] = {}
+
+    def get(self, key: Hashable, build: Callable[[], _T]) -> _T:
+        """The value for `key`, built by ``build()`` the first time."""
+        try:
+            return self._values[key]
+        except KeyError:
+            pass
+        with self._lock:
+            if key not in self._values:
+                self._values[key] = build()
+            return self._values[key]
+
+    def __contains__(self, key: Hashable) -> bool:
+        return key in self._values
+
+    def __getstate__(self) -> dict:
+        return {"values": "not kept"}  # non-empty: pickle then calls __setstate__
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__()  # type: ignore[misc]
+
+    def __deepcopy__(self, memo: dict) -> DerivedCache:
+        return DerivedCache()
+
+    def __copy__(self) -> DerivedCache:
+        return DerivedCache()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -37,12 +91,21 @@ class OccupancyGrid:
     origin_m : tuple[float, float]
         Position of the outer corner of the bottom-left cell in the map's own frame
         (ROS ``origin``), informational.
+
+    Attributes
+    ----------
+    derived : DerivedCache
+        What is computed from the grid and reused (the clearance field per edge rule, the
+        point-robot inflation `planner.plan_path` uses for a bare grid).
     """
 
     blocked: np.ndarray
     resolution_m: float = 1.0
     source: str | None = None
     origin_m: tuple[float, float] = (0.0, 0.0)
+    derived: DerivedCache = field(
+        default_factory=DerivedCache, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         blocked = np.asarray(self.blocked)

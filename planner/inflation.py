@@ -52,20 +52,25 @@ and closes no loop (it still opens where it is the only way between two regions)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
 
 from planner._graph import (
     descending_order,
-    merge_tree_open,
+    merge_tree_finish,
+    merge_tree_init,
+    merge_tree_roots,
+    merge_tree_seed,
+    merge_tree_steps,
     nearest_labels,
     requirement_field,
 )
-from planner.clearance import _adopt_field
+from planner._progress import Progress, run_sliced, span
 from planner.distance import EDGES, ClearanceField, clearance_field
-from planner.grid import DroneSpec, OccupancyGrid
+from planner.grid import DerivedCache, DroneSpec, OccupancyGrid
+from planner.motion import MotionChecker
 
 __all__ = ["MODES", "InflatedGrid", "inflate"]
 
@@ -119,6 +124,9 @@ class InflatedGrid:
     edge_coefficient : float
         Under ``edge="wall"`` the map's outside is one more obstacle; its coefficient
         (same meaning as `obstacle_coefficients`). NaN for ``edge="open"``.
+    derived : DerivedCache
+        What queries on this inflated grid reuse, built on first use: the search engines
+        and sub-cell passages of `planner.plan_path`.
     """
 
     grid: OccupancyGrid
@@ -133,15 +141,36 @@ class InflatedGrid:
     obstacle_coefficients: np.ndarray
     body_fits: np.ndarray
     edge_coefficient: float = math.nan
+    derived: DerivedCache = field(
+        default_factory=DerivedCache, init=False, repr=False, compare=False
+    )
 
     @property
     def resolution_m(self) -> float:
         """Cell side in metres (that of `grid`)."""
         return self.grid.resolution_m
 
+    @property
+    def motion(self) -> MotionChecker:
+        """The exact continuous-clearance checker of `grid` under `edge` (`planner.motion`).
+
+        Built from `clearance_m` - the very field the inflation computed - and kept by the
+        grid (one per grid and edge rule, shared by its inflations), so no query pays a
+        second transform.
+        """
+        grid, edge = self.grid, self.edge
+
+        def build() -> MotionChecker:
+            res = grid.resolution_m
+            centre = self.clearance_m if res == 1.0 else self.clearance_m / res
+            return MotionChecker(grid, edge, centre_cells=centre)
+
+        return grid.derived.get(("motion", edge), build)
+
 
 def inflate(
-    grid: OccupancyGrid, drone: DroneSpec, mode: str = "local", edge: str = "open"
+    grid: OccupancyGrid, drone: DroneSpec, mode: str = "local", edge: str = "open", *,
+    progress: Progress | None = None,
 ) -> InflatedGrid:
     """Inflate the obstacles of `grid` by the drone's size.
 
@@ -155,6 +184,11 @@ def inflate(
     edge : {"open", "wall"}
         ``"open"``: the map edge is not an obstacle (inflation never extends past it).
         ``"wall"``: everything outside the map counts as blocked.
+    progress : callable(fraction), optional
+        Called with the completed fraction of the work (0..1, rising) about every 0.25 s
+        while the long compiled passes run (the distance transform, the merge tree), and
+        with 1.0 at the end. The passes then run in slices (`planner._progress`); without
+        it each is one compiled call.
 
     Returns
     -------
@@ -186,16 +220,18 @@ def inflate(
         raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
     free = ~grid.blocked
     need_nearest = mode in ("obstacle", "local")
-    field = clearance_field(grid.blocked, grid.resolution_m, edge, nearest=need_nearest)
+    # Shares of the work (measured on 4000^2 and 10000^2 cities, mode local): the transform
+    # about half, the merge tree about two fifths, the labelling and masks the rest.
+    field = clearance_field(grid.blocked, grid.resolution_m, edge, nearest=need_nearest,
+                            progress=span(progress, 0.0, 0.5))
     clearance = field.clearance_m
-    # The continuous-clearance audit (planner.clearance) needs the very same field.
-    res = grid.resolution_m
-    _adopt_field(grid, edge == "wall", clearance if res == 1.0 else clearance / res)
     r = float(drone.radius_m)
     d = drone.inflation_m
     body_fits = free & (clearance >= r)
     labels, n = ndimage.label(grid.blocked, structure=_EIGHT)
     labels = labels.astype(np.int32, copy=False)
+    if progress is not None:
+        progress(0.55)
     edge_k = math.nan
     if mode == "none":
         required = np.zeros(grid.shape)
@@ -212,11 +248,13 @@ def inflate(
         if edge == "wall":
             edge_k = 1.0
     elif mode == "obstacle":
-        required, obstacle_k = _obstacle_mode(field, labels, n, body_fits, drone)
+        required, obstacle_k = _obstacle_mode(field, labels, n, body_fits, drone,
+                                              span(progress, 0.55, 0.95))
         traversable = body_fits & (clearance >= required)
         coefficient = required / d if d > 0 else np.ones(grid.shape)
     else:
-        required, traversable, obstacle_k = _local_mode(field, labels, n, body_fits, drone, edge)
+        required, traversable, obstacle_k = _local_mode(field, labels, n, body_fits, drone, edge,
+                                                        span(progress, 0.55, 0.95))
         coefficient = required / d if d > 0 else np.ones(grid.shape)
     if mode in ("obstacle", "local"):
         # Slot n + 1 is the outside of the map (only ever nearest under edge="wall").
@@ -224,6 +262,8 @@ def inflate(
             edge_k = float(obstacle_k[n + 1])
         obstacle_k = obstacle_k[: n + 1]
     obstacle_k = obstacle_k.astype(np.float64, copy=True)
+    if progress is not None:
+        progress(1.0)
     return InflatedGrid(
         grid=grid,
         drone=drone,
@@ -270,17 +310,32 @@ def _ordered(key: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return idx[np.argsort(-flat_key[idx].astype(np.int64), kind="stable")]
 
 
-def _open(field, seed, band, loops, base, edge_open=False):
-    """Run the merge tree; returns (traversable, required-or-base), both 2-D."""
+def _open(field, seed, band, loops, base, edge_open=False, progress=None):
+    """Run the merge tree (`planner._graph.merge_tree_open`, in slices when `progress`
+    is given); returns (traversable, required-or-base), both 2-D."""
     height, width = seed.shape
     order = _ordered(field.key, band)
-    trav, required = merge_tree_open(
-        width, height, field.clearance_m.ravel(), seed.ravel(), order, loops, base, edge_open
-    )
+    if progress is not None:
+        progress(0.1)
+    clearance = field.clearance_m.ravel()
+    flat_seed = seed.ravel()
+    uf, tree, has_trav, peak, trav, required = merge_tree_init(width, height)
+    # Shares measured on a 4000^2 city (mode local): the order a tenth, filling and seeding
+    # the state half, the roots a tenth, adding the band the rest.
+    run_sliced(flat_seed.size, lambda lo, hi: merge_tree_seed(
+        width, flat_seed, base, uf, tree, has_trav, peak, trav, required, lo, hi),
+        span(progress, 0.1, 0.6))
+    run_sliced(flat_seed.size,
+               lambda lo, hi: merge_tree_roots(flat_seed, uf, has_trav, peak, lo, hi),
+               span(progress, 0.6, 0.7))
+    run_sliced(order.size, lambda lo, hi: merge_tree_steps(
+        width, height, clearance, order, lo, hi, loops, edge_open, uf, tree, has_trav, peak,
+        trav, required), span(progress, 0.7, 1.0))
+    merge_tree_finish(width, height, clearance, order, uf, has_trav, peak, trav, required)
     return trav.reshape(seed.shape), required.reshape(seed.shape)
 
 
-def _local_mode(field, labels, n, body_fits, drone, edge):
+def _local_mode(field, labels, n, body_fits, drone, edge, progress=None):
     clearance = field.clearance_m
     d = drone.inflation_m
     core = body_fits & (clearance >= d)
@@ -290,7 +345,7 @@ def _local_mode(field, labels, n, body_fits, drone, edge):
     # Under edge="open" the map edge is no obstacle: a gap between an obstacle and the edge
     # is not a passage, so it closes no loop (it still opens where it is the only way).
     traversable, required = _open(
-        field, core, band, loops=True, base=d, edge_open=edge == "open"
+        field, core, band, loops=True, base=d, edge_open=edge == "open", progress=progress
     )
     obstacle_k = np.ones(n + 2)
     if d > 0:
@@ -301,7 +356,7 @@ def _local_mode(field, labels, n, body_fits, drone, edge):
     return required, traversable, obstacle_k
 
 
-def _obstacle_mode(field, labels, n, body_fits, drone):
+def _obstacle_mode(field, labels, n, body_fits, drone, progress=None):
     clearance = field.clearance_m
     r = float(drone.radius_m)
     d = drone.inflation_m
@@ -341,7 +396,10 @@ def _obstacle_mode(field, labels, n, body_fits, drone):
         band = body_fits & ~traversable & split[components]
         # In a split component every region reaches a traversable cell, so the merge tree
         # opens no pocket peak there: every cell it opens is on a path between pieces.
-        reconnected, _ = _open(field, traversable, band, loops=False, base=np.inf)
+        # Progress: each round's merge tree fills what is left of the share by half.
+        left = 1.0 - 0.5 ** rounds
+        reconnected, _ = _open(field, traversable, band, loops=False, base=np.inf,
+                               progress=span(progress, left, left + 0.5 ** (rounds + 1)))
         fix = reconnected & band
         if not fix.any():
             break

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import threading
-import weakref
 from typing import Any
 
 import numpy as np
@@ -32,13 +31,13 @@ from scipy import ndimage
 
 from planner import _subcell
 from planner._graph import bottleneck_between, descending_order, dijkstra_path
-from planner.clearance import _route_clearance_m, polyline_clearance_m
+from planner.clearance import polyline_clearance_m
 from planner.errors import EndpointError, NoPathError
 from planner.grid import DroneSpec, OccupancyGrid
 from planner.inflation import InflatedGrid, inflate
 from planner.jps import JumpPointSearch
 from planner.path import GridPath
-from planner.reduction import _candidates, _reduce_points, reduce_path
+from planner.reduction import candidate_indices, reduce_path, reduce_points
 
 __all__ = ["plan_path"]
 
@@ -49,53 +48,31 @@ _SQRT2 = math.sqrt(2.0)
 # search made it (each move costs a small distance transform).
 _CENTRE_BELOW_CELLS = 0.25
 
-# One search engine (and, for bare grids, one mode-"none" inflation) per live object: the
-# engines own big reusable state arrays, so repeated queries must not rebuild them.
-_lock = threading.Lock()
-_engines: dict[tuple[int, bool], tuple[weakref.ref, JumpPointSearch, threading.Lock]] = {}
-_bare: dict[int, tuple[weakref.ref, InflatedGrid]] = {}
-_passage_cache: dict[int, tuple[weakref.ref, Any]] = {}
-
-
-def _forget(table: dict, key: Any) -> None:
-    with _lock:
-        table.pop(key, None)
+# What queries reuse lives with the object it is computed from (`DerivedCache`): on the
+# InflatedGrid its sub-cell passages and search engines (they own big reusable state arrays,
+# so repeated queries must not rebuild them); on a bare OccupancyGrid its mode-"none"
+# inflation.
 
 
 def _passages(inflated: InflatedGrid) -> _subcell.Passages | None:
     """The grid's sub-cell passages (`planner._subcell`), found once per InflatedGrid."""
-    key = id(inflated)
-    with _lock:
-        hit = _passage_cache.get(key)
-        if hit is not None and hit[0]() is inflated:
-            return hit[1]
-    found = _subcell.find_passages(inflated)
-    with _lock:
-        _passage_cache[key] = (weakref.ref(inflated), found)
-    weakref.finalize(inflated, _forget, _passage_cache, key)
-    return found
+    return inflated.derived.get("passages", lambda: _subcell.find_passages(inflated))
 
 
 def _engine(
     inflated: InflatedGrid, subcell: bool = False
 ) -> tuple[JumpPointSearch, threading.Lock]:
     """The search engine over the traversable cells, plus (`subcell`) the cells of the
-    sub-cell passages."""
+    sub-cell passages, and the lock its queries hold (an engine runs one at a time)."""
     passages = _passages(inflated) if subcell else None
-    key = (id(inflated), passages is not None)
-    with _lock:
-        hit = _engines.get(key)
-        if hit is not None and hit[0]() is inflated:
-            return hit[1], hit[2]
-    graph = inflated.traversable
-    if passages is not None:
-        graph = graph | passages.open_cells
-    engine = JumpPointSearch(graph)
-    lock = threading.Lock()
-    with _lock:
-        _engines[key] = (weakref.ref(inflated), engine, lock)
-    weakref.finalize(inflated, _forget, _engines, key)
-    return engine, lock
+
+    def build() -> tuple[JumpPointSearch, threading.Lock]:
+        graph = inflated.traversable
+        if passages is not None:
+            graph = graph | passages.open_cells
+        return JumpPointSearch(graph), threading.Lock()
+
+    return inflated.derived.get(("engine", passages is not None), build)
 
 
 def _as_inflated(inflated_or_grid: Any) -> InflatedGrid:
@@ -103,16 +80,9 @@ def _as_inflated(inflated_or_grid: Any) -> InflatedGrid:
         return inflated_or_grid
     if isinstance(inflated_or_grid, OccupancyGrid):
         grid = inflated_or_grid
-        key = id(grid)
-        with _lock:
-            hit = _bare.get(key)
-            if hit is not None and hit[0]() is grid:
-                return hit[1]
-        inflated = inflate(grid, DroneSpec(radius_m=0.0), mode="none")
-        with _lock:
-            _bare[key] = (weakref.ref(grid), inflated)
-        weakref.finalize(grid, _forget, _bare, key)
-        return inflated
+        return grid.derived.get(
+            "point_robot", lambda: inflate(grid, DroneSpec(radius_m=0.0), mode="none")
+        )
     raise TypeError(
         f"plan_path needs an InflatedGrid or OccupancyGrid, got {type(inflated_or_grid).__name__}"
     )
@@ -486,7 +456,7 @@ def _threaded(points, q, cells, kept, jumps, count, required_m=None, held=frozen
         own = np.array([c for c in own.tolist() if tuple(c) not in held], dtype=np.int64)
     on_path = {tuple(c) for c in cells[kept].tolist()}
     jumps = np.asarray([j for j in jumps.tolist() if tuple(j) in on_path], dtype=np.int64)
-    cand = _candidates(points, jumps.reshape(-1, 2))
+    cand = candidate_indices(points, jumps.reshape(-1, 2))
     return points, q, own, cand, count, required_m
 
 
@@ -624,6 +594,13 @@ def _diagnose(inflated: InflatedGrid, start, goal) -> NoPathError:
 # -- result -----------------------------------------------------------------------------------
 
 
+def _route_clearance_m(inflated: InflatedGrid, points: np.ndarray) -> float:
+    """`polyline_clearance_m` for a route the planner built (float64 points it made itself):
+    the same exact audit, on the grid's motion checker, without re-validating its inputs."""
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    return inflated.motion.polyline_clearance_cells(pts) * inflated.resolution_m
+
+
 def _octile_length(cells: np.ndarray) -> float:
     if len(cells) < 2:
         return 0.0
@@ -657,7 +634,7 @@ def _finish(inflated, parts, expansions, start_in_band, goal_in_band,
                 found = reduce_path(inflated, part_cells, part_jumps)
             else:
                 points, q, own, cand, _count, required_m = attempt
-                found = _reduce_points(inflated, points, q, own, cand, required_m)
+                found = reduce_points(inflated, points, q, own, cand, required_m)
             tried.append(found)
         # Through a sub-cell passage: band stretches on cell centres (repaired like any
         # route; clearer across a diagonal gap) or all on the lattice (clearer in an axis-

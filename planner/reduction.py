@@ -31,9 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import _reduction_kernels as _rk
-from planner.clearance import _field
+from planner.motion import motion_checker
 
-__all__ = ["Reduction", "reduce_path", "reduce_waypoints"]
+__all__ = ["Reduction", "candidate_indices", "reduce_path", "reduce_points", "reduce_waypoints"]
 
 # Mode "none" flies a point robot: a leg may pass anywhere that does not touch an obstacle.
 _NONE_TARGET_CELLS = 1e-6
@@ -127,8 +127,9 @@ def _validate_cells(cells, grid) -> np.ndarray:
     return arr
 
 
-def _candidates(cells: np.ndarray, jump_points) -> np.ndarray:
-    """Turning points of the path (direction changes), its ends, and the jump points."""
+def candidate_indices(cells: np.ndarray, jump_points) -> np.ndarray:
+    """Indices into `cells` of the points that may become waypoints: the turning points of
+    the path (direction changes), its ends, and the jump points."""
     pts = np.ascontiguousarray(cells, dtype=np.float64)
     if jump_points is None:
         jp = np.zeros((0, 2), dtype=np.float64)
@@ -164,11 +165,11 @@ def reduce_path(inflated, cells, jump_points=None) -> Reduction:
     grid = inflated.grid
     cells = _validate_cells(cells, grid)
     pts = np.ascontiguousarray(cells.astype(np.float64))
-    cand = _candidates(cells, jump_points) if len(cells) > 1 else np.zeros(1, dtype=np.int64)
-    return _reduce_points(inflated, pts, None, cells, cand)
+    cand = candidate_indices(cells, jump_points) if len(cells) > 1 else np.zeros(1, dtype=np.int64)
+    return reduce_points(inflated, pts, None, cells, cand)
 
 
-def _reduce_points(inflated, pts, q_cells, own_cells, cand, required_m=None) -> Reduction:
+def reduce_points(inflated, pts, q_cells, own_cells, cand, required_m=None) -> Reduction:
     """`reduce_path` on any polyline of points the caller already knows is legal.
 
     For `planner.planning`: a route through a sub-cell passage runs on the half-cell lattice
@@ -193,9 +194,11 @@ def _reduce_points(inflated, pts, q_cells, own_cells, cand, required_m=None) -> 
         route moved onto a passage's centre line is held to that line's clearance there).
     """
     grid = inflated.grid
-    wall = inflated.edge == "wall"
+    # An InflatedGrid brings its checker; anything else with its fields uses the grid's.
+    motion = getattr(inflated, "motion", None) or motion_checker(grid, inflated.edge)
+    wall = motion.wall
     res = float(grid.resolution_m)
-    centre = _field(grid, wall)
+    centre = motion.centre_cells
     pts = np.ascontiguousarray(pts, dtype=np.float64)
     required = inflated.required_m
     if required.dtype != np.float64 or not required.flags.c_contiguous:

@@ -21,7 +21,9 @@ import sys
 import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
+from scipy import ndimage
 
 from mavlink_bridge._mavlink import item_from_message, mavlink
 from mavlink_bridge.errors import VehicleDataError
@@ -448,7 +450,8 @@ def test_stage_progress_is_silent_for_quick_stages_and_reports_slow_ones_periodi
         stages.tick()
     stages.close()
     lines = stream.getvalue().splitlines()
-    assert lines == ["plan: inflating obstacles, 2 s", "plan: inflating obstacles, 12 s",
+    assert lines == ["plan: inflating obstacles, 2 s", "plan: inflating obstacles, 7 s",
+                     "plan: inflating obstacles, 12 s", "plan: inflating obstacles, 17 s",
                      "plan: inflating obstacles, 22 s"]
 
 
@@ -648,3 +651,101 @@ def test_demo_json_failing_its_flight_check_is_one_object_with_the_error(capsys,
     assert data["exit_code"] == 5 and "FLOWN CLEARANCE" in data["error"]
     assert data["flight"]["clearance_ok"] is False
     assert err.splitlines()[-1].startswith("error: FLOWN CLEARANCE")
+
+
+# -- 5. planning progress on a large map --------------------------------------------------------
+
+# The CLI in a fresh interpreter, with the stage display's quiet period and line period at 0 so
+# that every fraction the planner reports is shown: what an operator sees on a map big enough
+# to take seconds, without needing that map here.
+_EVERY_FRACTION = (
+    "import sys; from missionctl import _console; "
+    "_console.StageProgress.quiet_s = 0.0; _console.StageProgress.period_s = 0.0; "
+    "from missionctl.cli import main; sys.exit(main(sys.argv[1:]))"
+)
+
+
+@pytest.fixture(scope="module")
+def city_map(tmp_path_factory) -> tuple[Path, tuple[int, int], tuple[int, int]]:
+    import planner
+    from bench.bench_scale import city
+
+    blocked = city(1500, seed=7)
+    path = tmp_path_factory.mktemp("city") / "city.npy"
+    np.save(path, blocked)
+    inflated = planner.inflate(planner.OccupancyGrid(blocked=blocked),
+                               planner.DroneSpec(radius_m=0.3, safety_margin_m=0.5))
+    labels, _ = ndimage.label(inflated.traversable)
+    cells = np.argwhere(labels == np.bincount(labels.ravel())[1:].argmax() + 1)
+    start = cells[np.argmin(cells.sum(axis=1))]
+    goal = cells[np.argmax(cells.sum(axis=1))]
+    return path, (int(start[1]), int(start[0])), (int(goal[1]), int(goal[0]))
+
+
+def _plan_argv(city_map, out: Path) -> list[str]:
+    path, start, goal = city_map
+    return ["plan", "--map", str(path), "--resolution", "1", "--drone-radius", "0.3",
+            "--safety-margin", "0.5", "--start", f"{start[0]},{start[1]}",
+            "--goal", f"{goal[0]},{goal[1]}", "--origin", "47.397742,8.545594",
+            "--no-figure", "--out", str(out)]
+
+
+def _percentages(lines: list[str], words: str) -> list[int]:
+    found = []
+    for line in lines:
+        m = re.fullmatch(rf"plan: {words}, (\d+) %, \d+ s", line)
+        if m:
+            found.append(int(m.group(1)))
+    return found
+
+
+def test_planning_progress_without_a_terminal_is_lines_with_a_rising_percentage(city_map,
+                                                                               tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-c", _EVERY_FRACTION, *_plan_argv(city_map, tmp_path / "out")],
+        capture_output=True, text=True, cwd=REPO, timeout=300,
+        env={**os.environ, "MPLBACKEND": "Agg"}, check=False,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "\r" not in done.stderr and "\033" not in done.stderr  # plain lines in a log
+    lines = done.stderr.splitlines()
+    inflating = _percentages(lines, "inflating obstacles")
+    # Many intermediate values (the sliced kernels report as they go), rising to 100.
+    assert len(set(inflating)) >= 5, lines
+    assert inflating == sorted(inflating) and inflating[-1] == 100
+    assert any(0 < p < 100 for p in inflating)
+    assert _percentages(lines, "searching routes")[-1] == 100
+    assert (tmp_path / "out" / "city.plan").exists()
+
+
+def test_planning_progress_on_a_terminal_redraws_one_line_with_the_percentage(city_map,
+                                                                             tmp_path):
+    import pty
+
+    main_fd, child_fd = pty.openpty()
+    process = subprocess.Popen(
+        [sys.executable, "-c", _EVERY_FRACTION, *_plan_argv(city_map, tmp_path / "out")],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=child_fd, cwd=REPO,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
+    os.close(child_fd)
+    chunks = []
+    while True:
+        try:
+            data = os.read(main_fd, 65536)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(main_fd)
+    process.stdout.read()
+    assert process.wait(timeout=300) == 0
+    text = b"".join(chunks).decode()
+    # Redrawn in place: carriage returns and erase-to-end, one finished line per stage.
+    redraws = re.findall(r"\rplan: inflating obstacles, (\d+) %, \d+ s\033\[K", text)
+    values = [int(v) for v in redraws]
+    assert len(set(values)) >= 5, text[-2000:]
+    assert values == sorted(values) and values[-1] == 100
+    stage_lines = [line for line in text.replace("\r\n", "\n").split("\n") if "inflating" in line]
+    assert len(stage_lines) == 1  # one terminal line, redrawn, not one line per update

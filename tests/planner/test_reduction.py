@@ -383,12 +383,12 @@ def _clip_to_cell(a, b, x, y):
 @given(st.integers(0, 2**31 - 1), st.floats(0.3, 1.2), st.integers(3, 12), st.integers(3, 12))
 def test_leg_check_is_sound_and_only_rejects_for_a_reason(seed, base, h, w):
     from planner._clearance_kernels import leg_clears
-    from planner.clearance import _field
+    from planner.motion import motion_checker
 
     rng = np.random.default_rng(seed)
     blocked = rng.random((h, w)) < 0.06
     grid = OccupancyGrid(blocked=blocked)
-    centre = _field(grid, False)
+    centre = motion_checker(grid, "open").centre_cells
     req = rng.uniform(0.5, 1.6, (h, w))
     own = np.unique(rng.integers(0, h * w, 4)).astype(np.int64)
     a = rng.integers(0, [w, h]).astype(float)
