@@ -42,7 +42,7 @@ class MotionChecker:
     (0.25, True)
     """
 
-    __slots__ = ("blocked", "centre_cells", "edge", "resolution_m", "wall")
+    __slots__ = ("__weakref__", "blocked", "centre_cells", "edge", "resolution_m", "wall")
 
     def __init__(self, grid: OccupancyGrid, edge: str = "open",
                  centre_cells: np.ndarray | None = None) -> None:

@@ -459,3 +459,31 @@ def test_inflate_rejects_wrong_types():
         inflate(np.zeros((2, 2), dtype=bool), DroneSpec(radius_m=0.1))
     with pytest.raises(TypeError):
         inflate(grid, 0.5)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(arrays(np.bool_, st.tuples(st.integers(2, 24), st.integers(2, 24)),
+              elements=st.sampled_from([False, False, False, True])),
+       st.sampled_from(["local", "obstacle"]), st.sampled_from(["open", "wall"]),
+       st.integers(1, 7))
+def test_inflation_in_slices_reports_its_progress_and_gives_the_one_call_result(
+        monkeypatch, blocked, mode, edge, first):
+    """The progress path runs every long pass in slices (here from `first` rows / cells
+    on, growing): the result is bit for bit the one-call result, and the fractions rise to 1."""
+    import planner._progress as sliced
+
+    grid = OccupancyGrid(blocked=blocked, resolution_m=0.5)
+    drone = DroneSpec(radius_m=0.3, safety_margin_m=0.7)
+    whole = inflate(grid, drone, mode=mode, edge=edge)
+    monkeypatch.setattr(sliced, "_FIRST", first)
+    monkeypatch.setattr(sliced, "TARGET_S", 0.0)  # never grow past one index a slice
+    fractions: list[float] = []
+    parts = inflate(grid, drone, mode=mode, edge=edge, progress=fractions.append)
+    for name in ("clearance_m", "required_m", "traversable", "coefficient", "body_fits",
+                 "obstacle_coefficients"):
+        assert np.array_equal(getattr(whole, name), getattr(parts, name)), name
+    assert math.isnan(whole.edge_coefficient) == math.isnan(parts.edge_coefficient)
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0 and fractions[0] >= 0.0
+    # One report per slice: at least one per row of the distance transform.
+    assert len(fractions) >= blocked.shape[0]

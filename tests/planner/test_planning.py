@@ -259,6 +259,47 @@ def test_engine_is_cached_per_inflated_grid():
     assert _engine(inflate(wall_door(), DRONE))[0] is not first
 
 
+def test_what_queries_reuse_lives_and_dies_with_the_grid_it_comes_from():
+    import gc
+    import weakref
+
+    grid = wall_door()
+    inflated = inflate(grid, DRONE)
+    plan_path(inflated, (5, 3), (50, 20))
+    # The inflation's own field is the checker's: no second transform, one per grid + edge.
+    assert inflated.motion is inflate(grid, DRONE, mode="obstacle").motion
+    assert np.array_equal(inflated.motion.centre_cells, inflated.clearance_m / grid.resolution_m)
+    assert inflate(grid, DRONE, edge="wall").motion is not inflated.motion
+    engine = weakref.ref(_engine(inflated)[0])
+    checker = weakref.ref(inflated.motion)
+    del inflated, grid
+    gc.collect()
+    assert engine() is None and checker() is None  # nothing kept in a module-level table
+
+
+def test_planner_modules_keep_no_id_keyed_tables_and_import_no_private_names():
+    """The planner's layering rule (#13 item 4): state lives on the objects it is computed
+    from (`DerivedCache`), never in ``id()``-keyed module tables, and no module imports
+    another's private (``_name``) functions (its private modules, ``planner._graph``, are
+    the package's own compiled kernels and may be imported)."""
+    import ast
+
+    package = Path(__file__).resolve().parents[2] / "planner"
+    problems = []
+    for source in sorted(package.glob("*.py")):
+        tree = ast.parse(source.read_text())
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                    and node.func.id == "id"):
+                problems.append(f"{source.name}:{node.lineno}: id()")
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("planner"):
+                private = [a.name for a in node.names if a.name.startswith("_")
+                           and not (package / f"{a.name}.py").exists()]
+                if private:
+                    problems.append(f"{source.name}:{node.lineno}: imports {private}")
+    assert problems == []
+
+
 def test_plan_rejects_other_types():
     with pytest.raises(TypeError):
         plan_path(np.zeros((3, 3), dtype=bool), (0, 0), (1, 1))
