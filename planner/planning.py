@@ -171,7 +171,7 @@ def _as_cell(which: str, cell: Any) -> tuple[int, int]:
         raise EndpointError(
             which=which, cell=cell, reason="invalid", detail="expected (x, y)"
         ) from None
-    ok = all(
+    ok = (type(x) is int and type(y) is int) or all(
         isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in (x, y)
     )
     if not ok:
@@ -205,6 +205,10 @@ def _endpoint_error(inflated: InflatedGrid, which: str, cell: tuple[int, int]):
 
 def _endpoint(inflated, which, cell, snap_within_m):
     cell = _as_cell(which, cell)
+    x, y = cell
+    h, w = inflated.traversable.shape
+    if 0 <= x < w and 0 <= y < h and inflated.traversable[y, x]:
+        return cell, None  # traversable cells are free and (except mode none) fit the body
     error = _endpoint_error(inflated, which, cell)
     if error is None:
         return cell, None
@@ -604,14 +608,17 @@ def _route_clearance_m(inflated: InflatedGrid, points: np.ndarray) -> float:
 def _octile_length(cells: np.ndarray) -> float:
     if len(cells) < 2:
         return 0.0
-    step = np.abs(np.diff(cells, axis=0))
-    diagonal = int(np.count_nonzero((step[:, 0] == 1) & (step[:, 1] == 1)))
+    step = cells[1:] - cells[:-1]
+    # Steps are to 8-neighbours: diagonal exactly where both components are non-zero.
+    diagonal = int(np.count_nonzero(step[:, 0] * step[:, 1]))
     return float((len(step) - diagonal) + diagonal * _SQRT2)
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
-    array = np.ascontiguousarray(array)
-    array.setflags(write=False)
+    if not array.flags.c_contiguous:
+        array = np.ascontiguousarray(array)
+    if array.flags.writeable:
+        array.setflags(write=False)
     return array
 
 
@@ -639,7 +646,7 @@ def _finish(inflated, parts, expansions, start_in_band, goal_in_band,
         # Through a sub-cell passage: band stretches on cell centres (repaired like any
         # route; clearer across a diagonal gap) or all on the lattice (clearer in an axis-
         # aligned one): fly the clearer, never one with a leg below r if the other has none.
-        reduction = max(
+        reduction = tried[0] if len(tried) == 1 else max(
             tried, key=lambda t: (len(t.segments_below_radius) == 0, t.min_clearance_m)
         )
         stretches += uses
@@ -647,8 +654,10 @@ def _finish(inflated, parts, expansions, start_in_band, goal_in_band,
         if number:
             cell_parts.append(part_cells[1:])
             jump_parts.append(part_jumps[1:])
-        waypoint_parts.append(np.asarray(reduction.waypoints, dtype=np.float64)[skip:])
-        clearance_parts.append(np.asarray(reduction.waypoint_clearance_m, dtype=float)[skip:])
+        waypoint_parts.append(reduction.waypoints[skip:] if skip else reduction.waypoints)
+        clearance_parts.append(
+            reduction.waypoint_clearance_m[skip:] if skip else reduction.waypoint_clearance_m
+        )
         below += len(reduction.segments_below_radius)
     if len(parts) == 1:
         cells, waypoints = cell_parts[0], waypoint_parts[0]
@@ -657,11 +666,11 @@ def _finish(inflated, parts, expansions, start_in_band, goal_in_band,
         cells = np.concatenate(cell_parts)
         waypoints = np.concatenate(waypoint_parts)
         jumps, clearances = np.concatenate(jump_parts), np.concatenate(clearance_parts)
-    legs = np.diff(waypoints, axis=0)
+    legs = waypoints[1:] - waypoints[:-1]
     length_cells = _octile_length(cells)
     return GridPath(
         cells=_readonly(cells),
-        jump_points=_readonly(jumps.astype(np.int64)),
+        jump_points=_readonly(np.asarray(jumps, dtype=np.int64)),
         waypoints=_readonly(waypoints),
         waypoint_clearance_m=_readonly(clearances),
         length_cells=length_cells,

@@ -50,8 +50,10 @@ _FIRST_ONLY = np.zeros(1, dtype=np.int64)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
+    if not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a)
+    if a.flags.writeable:
+        a.setflags(write=False)
     return a
 
 
@@ -221,14 +223,15 @@ def reduce_points(inflated, pts, q_cells, own_cells, cand, required_m=None) -> R
         none_mode, float(inflated.drone.radius_m) / res, _NONE_TARGET_CELLS,
         _DP_STRIDE, _LOOKAHEAD, _DP_WINDOW, _PULL_CHECKS, _PULL_PASSES,
     )
-    seg_m = seg * res
-    wpc_m = wpc * res
+    # x * 1.0 is x: on 1 m cells (most maps) the unit change is skipped, not approximated.
+    seg_m = seg if res == 1.0 else seg * res
+    wpc_m = wpc if res == 1.0 else wpc * res
     return Reduction(
         waypoints=_readonly(waypoints),
         path_index=_readonly(pidx),
         waypoint_clearance_m=_readonly(wpc_m),
         segment_clearance_m=_readonly(seg_m),
-        segment_target_m=_readonly(target_arr * res),
+        segment_target_m=_readonly(target_arr if res == 1.0 else target_arr * res),
         min_clearance_m=float(seg_m.min()) if len(seg) else float(wpc_m[0]),
         length_m=length * res,
         grid_length_m=grid_length * res,
