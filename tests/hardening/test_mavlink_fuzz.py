@@ -68,7 +68,13 @@ def quick_run(tmp_path_factory):
         [sys.executable, str(REPO / "bench" / "fuzz_mavlink.py"), "--quick", "--out", str(out)],
         capture_output=True, text=True, env=env, cwd=REPO, timeout=600,
     )  # fmt: skip
-    return proc, json.loads((out / "fuzz_mavlink.json").read_text()), out
+    results = out / "fuzz_mavlink.json"
+    if not results.exists():
+        # A crash of the script itself: say what it printed, not just "no such file" (a failure
+        # whose cause is lost cannot be fixed).
+        pytest.fail(f"fuzz_mavlink.py wrote no results (exit {proc.returncode}); stderr:\n"
+                    f"{proc.stderr[-4000:]}")
+    return proc, json.loads(results.read_text()), out
 
 
 def test_quick_fuzz_covers_every_case_and_reports_no_violation(quick_run):
@@ -78,7 +84,7 @@ def test_quick_fuzz_covers_every_case_and_reports_no_violation(quick_run):
         (c.name, c.profile, c.signed, c.kind) for c in fm.cases(quick=True)
     }
     for row in rows:
-        assert row["violations"] == [], row
+        assert row["violations"] == [], (row, proc.stderr[-3000:])
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert data["total_crashes"] == 0 and data["total_false_successes"] == 0
     assert "| vehicle-upload | px4 | yes | hostile |" in (out / "fuzz_mavlink.md").read_text()
