@@ -365,7 +365,15 @@ def _obstacle_mode(field, labels, n, body_fits, drone, progress=None):
     if d == 0:
         return np.zeros(clearance.shape), k
     k_min = drone.min_coefficient
+
+    def mark(done: float) -> None:
+        # The steps between the merge trees are whole-map passes (labelling, the requirement
+        # field): say when each is over, so the display moves between them too.
+        if progress is not None:
+            progress(done)
+
     near = _nearest_label(field, labels, n)
+    mark(0.03)
     # The paper lowers a coefficient only where k = 1 would make passing impossible. Start
     # from k = 1 everywhere; the merge tree without loop opening then opens cells exactly
     # where a component of body_fits (the drone fits, k = r/D) holds several traversable
@@ -375,18 +383,24 @@ def _obstacle_mode(field, labels, n, body_fits, drone, progress=None):
     # with no traversable cell at all lower nothing either: an endpoint there is reached by
     # the band lead-in of `plan_path`, not by stripping an obstacle's margin.
     components, n_components = ndimage.label(body_fits, structure=_FOUR)
+    mark(0.06)
 
     def requirement():
         # max(., r): k_min * D can round a hair below r.
         return requirement_field(near, k, d, r)
 
     required = requirement()
+    mark(0.08)
     rounds = 0
     while True:
+        # Progress: the rounds share [0.1, 1]; each round's merge tree fills half of what is
+        # left of it.
+        left = 0.1 + 0.9 * (1.0 - 0.5 ** rounds)
         traversable = body_fits & (clearance >= required)
         # Only components whose traversable cells are in two or more pieces need the merge
         # tree (one label pass finds them); the others are left as they are.
         pieces, n_pieces = ndimage.label(traversable, structure=_FOUR)
+        mark(left)
         piece_component = np.zeros(n_pieces + 1, dtype=np.int64)
         piece_component[pieces[traversable]] = components[traversable]
         split = np.bincount(piece_component[1:], minlength=n_components + 1) >= 2
@@ -396,10 +410,8 @@ def _obstacle_mode(field, labels, n, body_fits, drone, progress=None):
         band = body_fits & ~traversable & split[components]
         # In a split component every region reaches a traversable cell, so the merge tree
         # opens no pocket peak there: every cell it opens is on a path between pieces.
-        # Progress: each round's merge tree fills what is left of the share by half.
-        left = 1.0 - 0.5 ** rounds
         reconnected, _ = _open(field, traversable, band, loops=False, base=np.inf,
-                               progress=span(progress, left, left + 0.5 ** (rounds + 1)))
+                               progress=span(progress, left, left + 0.9 * 0.5 ** (rounds + 1)))
         fix = reconnected & band
         if not fix.any():
             break
