@@ -469,6 +469,29 @@ def _upload_trials(profile, vehicle, link, trials, monitor, outcomes, rng_varian
             outcomes["false_success"] = outcomes.get("false_success", 0) + 1
 
 
+def _round_trip(link, limit_s: float = 5.0) -> bool:
+    """Ask the vehicle for its mission count and wait for the answer (a MISSION_COUNT, or a
+    MISSION_ACK if it is busy), re-asking each second (UDP may drop the request). False if
+    nothing came within `limit_s` (the caller goes on; the row records it)."""
+    deadline = time.monotonic() + limit_s
+    asked = -math.inf
+    while time.monotonic() < deadline:
+        if time.monotonic() - asked > 1.0:
+            link.send(mavlink.MAVLink_mission_request_list_message(*VEHICLE, 0))
+            asked = time.monotonic()
+        message = link.recv(0.2)
+        if message is None or message.get_srcSystem() != VEHICLE[0]:
+            continue
+        name = message.get_type()
+        if name == "MISSION_COUNT":
+            # End the download we started: PX4 stays busy until it times out otherwise.
+            link.send(mavlink.MAVLink_mission_ack_message(*VEHICLE, 0, 0))
+            return True
+        if name == "MISSION_ACK":
+            return True
+    return False
+
+
 def _still_works(vehicle: LoopbackAutopilot, signed: bool) -> bool:
     """A fresh client hears a heartbeat and uploads a 3-item mission that is stored exactly."""
     wait_idle(vehicle, 6.0)
@@ -544,7 +567,11 @@ def run_case(case: Case, seed: int) -> dict:
                     if injector.error is not None:
                         break
             injector.stop()
-            # Round trip so the vehicle has processed every frame before counters are read.
+            # Round trip so the vehicle has processed every frame before counters are read
+            # (and before the after-check uploads): its socket queue is FIFO across senders,
+            # so an answer to a request sent now comes after every injected frame. On a
+            # loaded machine the vehicle thread can lag the injector by many frames.
+            barrier = _round_trip(link)
             wait_idle(vehicle, 6.0)
             monitor.stop()
             after = vehicle.counters()
@@ -579,6 +606,7 @@ def run_case(case: Case, seed: int) -> dict:
         "store_samples": monitor.samples,
         "store_problems": monitor.problems,
         "injector_error": repr(injector.error) if injector.error else None,
+        "round_trip_before_counters": barrier,
         "seconds": time.perf_counter() - t0,
     }
 
