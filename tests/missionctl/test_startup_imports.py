@@ -27,7 +27,15 @@ from missionctl.cli import main
 code = main(json.loads(sys.argv[1])) if len(sys.argv) > 1 else None
 loaded = sorted(m for m in sys.modules
                 if "." not in m or m.startswith(("mavlink_bridge.", "missionctl.")))
-threads = len(os.listdir("/proc/self/task"))  # Linux: one entry per OS thread
+# Linux: one entry per OS thread. A thread Python has joined may still be listed for a moment
+# while the OS tears it down (seen under load), so wait up to 5 s for transient threads to go;
+# a BLAS pool's workers never exit, so they are still counted.
+import time
+for _ in range(250):
+    threads = len(os.listdir("/proc/self/task"))
+    if threads == 1:
+        break
+    time.sleep(0.02)
 print(json.dumps({"code": code, "loaded": loaded, "threads": threads}))
 """
 
