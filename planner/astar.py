@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from planner.errors import EndpointError
+from planner.errors import EndpointError, PlannerArgumentError
 from planner.jps import SearchResult
 
 __all__ = ["astar_search"]
@@ -117,7 +117,7 @@ def astar_search(
     """
     mask = np.ascontiguousarray(traversable, dtype=np.bool_)
     if mask.ndim != 2:
-        raise ValueError(f"traversable must be 2-D, got shape {mask.shape}")
+        raise PlannerArgumentError(f"traversable must be 2-D, got shape {mask.shape}")
     height, width = mask.shape
     for which, (x, y) in (("start", start), ("goal", goal)):
         if not (0 <= x < width and 0 <= y < height):

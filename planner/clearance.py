@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.distance import EDGES
+from planner.errors import PlannerArgumentError, PlannerTypeError
 from planner.grid import OccupancyGrid
 from planner.motion import MotionChecker, motion_checker
 
@@ -39,7 +40,9 @@ def _resolve(grid, edge: str | None) -> MotionChecker:
     if not isinstance(grid, OccupancyGrid):
         inner = getattr(grid, "grid", None)
         if not isinstance(inner, OccupancyGrid):
-            raise TypeError(f"expected an OccupancyGrid or InflatedGrid, got {type(grid).__name__}")
+            raise PlannerTypeError(
+                f"expected an OccupancyGrid or InflatedGrid, got {type(grid).__name__}"
+            )
         own = getattr(grid, "edge", "open")
         if edge is None:
             edge = own
@@ -49,7 +52,7 @@ def _resolve(grid, edge: str | None) -> MotionChecker:
     if edge is None:
         edge = "open"
     if edge not in EDGES:
-        raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
+        raise PlannerArgumentError(f"edge must be one of {EDGES}, got {edge!r}")
     return motion_checker(grid, edge)
 
 
@@ -58,16 +61,16 @@ def _points(points_xy, name: str) -> np.ndarray:
     if pts.ndim == 1 and pts.shape[0] == 2:
         pts = pts.reshape(1, 2)
     if pts.ndim != 2 or pts.shape[1] != 2:
-        raise ValueError(f"{name} must have shape (N, 2), got {pts.shape}")
+        raise PlannerArgumentError(f"{name} must have shape (N, 2), got {pts.shape}")
     if not np.all(np.isfinite(pts)):
-        raise ValueError(f"{name} must be finite")
+        raise PlannerArgumentError(f"{name} must be finite")
     return np.ascontiguousarray(pts)
 
 
 def _point(p, name: str) -> tuple[float, float]:
     arr = np.asarray(p, dtype=np.float64).reshape(-1)
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be a finite (x, y) pair, got {p!r}")
+        raise PlannerArgumentError(f"{name} must be a finite (x, y) pair, got {p!r}")
     return float(arr[0]), float(arr[1])
 
 
@@ -166,7 +169,7 @@ def segment_clears(grid, a_xy, b_xy, required_m: float, edge: str | None = None)
     bx, by = _point(b_xy, "b_xy")
     required = float(required_m)
     if not np.isfinite(required) or required < 0:
-        raise ValueError(f"required_m must be a finite number >= 0, got {required_m!r}")
+        raise PlannerArgumentError(f"required_m must be a finite number >= 0, got {required_m!r}")
     return checker.segment_clears(ax, ay, bx, by, required / checker.resolution_m)
 
 
@@ -187,5 +190,5 @@ def polyline_clearance_m(grid, points_xy, edge: str | None = None) -> float:
     checker = _resolve(grid, edge)
     pts = _points(points_xy, "points_xy")
     if pts.shape[0] == 0:
-        raise ValueError("points_xy must hold at least one point")
+        raise PlannerArgumentError("points_xy must hold at least one point")
     return checker.polyline_clearance_cells(pts) * checker.resolution_m

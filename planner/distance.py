@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from planner._progress import Progress, run_sliced, span
+from planner.errors import PlannerArgumentError
 
 __all__ = ["EDGES", "ClearanceField", "clearance_field"]
 
@@ -104,12 +105,12 @@ def clearance_field(
     [0.5, 1.5, 0.5]
     """
     if edge not in EDGES:
-        raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
+        raise PlannerArgumentError(f"edge must be one of {EDGES}, got {edge!r}")
     if not (math.isfinite(resolution_m) and resolution_m > 0):
-        raise ValueError(f"resolution_m must be a positive number, got {resolution_m!r}")
+        raise PlannerArgumentError(f"resolution_m must be a positive number, got {resolution_m!r}")
     blocked = np.ascontiguousarray(blocked, dtype=bool)
     if blocked.ndim != 2:
-        raise ValueError(f"blocked must be 2-D, got shape {blocked.shape}")
+        raise PlannerArgumentError(f"blocked must be 2-D, got shape {blocked.shape}")
     pad = 1 if edge == "wall" else 0
     if pad:
         # A ring of blocked cells is exactly "outside is blocked": the nearest point of the

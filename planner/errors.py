@@ -3,6 +3,8 @@
 Tree::
 
     PlannerError
+    ├── PlannerArgumentError(ValueError) an argument outside its domain (shape, mode, range)
+    ├── PlannerTypeError(TypeError)     an argument of the wrong type
     ├── MapFormatError(ValueError)      malformed map file: names the file and line or field
     ├── MapTooLargeError(ValueError)    refused before allocating: more cells than the limit
     ├── DroneSpecError(ValueError)      negative or non-finite radius / margin
@@ -18,12 +20,24 @@ __all__ = [
     "MapFormatError",
     "MapTooLargeError",
     "NoPathError",
+    "PlannerArgumentError",
     "PlannerError",
+    "PlannerTypeError",
 ]
 
 
 class PlannerError(Exception):
     """Root of every error the planner raises."""
+
+
+class PlannerArgumentError(PlannerError, ValueError):
+    """A planner function was given a value outside its domain: an array of the wrong shape
+    or dtype, an unknown mode or edge rule, a negative or non-finite number. Still a
+    ValueError, so callers that caught one keep working."""
+
+
+class PlannerTypeError(PlannerError, TypeError):
+    """A planner function was given an argument of the wrong type (a TypeError too)."""
 
 
 class MapFormatError(PlannerError, ValueError):

@@ -14,7 +14,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from planner.errors import DroneSpecError
+from planner.errors import DroneSpecError, PlannerArgumentError
 
 __all__ = ["DerivedCache", "DroneSpec", "OccupancyGrid"]
 
@@ -110,9 +110,13 @@ class OccupancyGrid:
     def __post_init__(self) -> None:
         blocked = np.asarray(self.blocked)
         if blocked.ndim != 2 or blocked.shape[0] < 1 or blocked.shape[1] < 1:
-            raise ValueError(f"blocked must be a non-empty 2-D array, got shape {blocked.shape}")
+            raise PlannerArgumentError(
+                f"blocked must be a non-empty 2-D array, got shape {blocked.shape}"
+            )
         if not (math.isfinite(self.resolution_m) and self.resolution_m > 0):
-            raise ValueError(f"resolution_m must be a positive number, got {self.resolution_m!r}")
+            raise PlannerArgumentError(
+                f"resolution_m must be a positive number, got {self.resolution_m!r}"
+            )
         object.__setattr__(self, "blocked", _readonly(blocked.astype(bool, copy=False)))
 
     @property

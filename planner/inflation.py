@@ -69,6 +69,7 @@ from planner._graph import (
 )
 from planner._progress import Progress, run_sliced, span
 from planner.distance import EDGES, ClearanceField, clearance_field
+from planner.errors import PlannerArgumentError, PlannerTypeError
 from planner.grid import DerivedCache, DroneSpec, OccupancyGrid
 from planner.motion import MotionChecker
 
@@ -211,13 +212,13 @@ def inflate(
     (True, True)
     """
     if not isinstance(grid, OccupancyGrid):
-        raise TypeError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        raise PlannerTypeError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
     if not isinstance(drone, DroneSpec):
-        raise TypeError(f"drone must be a DroneSpec, got {type(drone).__name__}")
+        raise PlannerTypeError(f"drone must be a DroneSpec, got {type(drone).__name__}")
     if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        raise PlannerArgumentError(f"mode must be one of {MODES}, got {mode!r}")
     if edge not in EDGES:
-        raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
+        raise PlannerArgumentError(f"edge must be one of {EDGES}, got {edge!r}")
     free = ~grid.blocked
     need_nearest = mode in ("obstacle", "local")
     # Shares of the work (measured on 4000^2 and 10000^2 cities, mode local): the transform

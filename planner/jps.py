@@ -23,7 +23,7 @@ from planner._jps_kernel import (
     jps_tables_kernel,
     pack_planes,
 )
-from planner.errors import EndpointError, MapTooLargeError
+from planner.errors import EndpointError, MapTooLargeError, PlannerArgumentError
 
 __all__ = ["JumpPointSearch", "SearchResult", "jps_search"]
 
@@ -98,9 +98,11 @@ class JumpPointSearch:
     def __init__(self, traversable: np.ndarray, *, jump_tables: bool = False) -> None:
         mask = np.asarray(traversable)
         if mask.ndim != 2 or mask.shape[0] < 1 or mask.shape[1] < 1:
-            raise ValueError(f"traversable must be a non-empty 2-D array, got {mask.shape}")
+            raise PlannerArgumentError(
+                f"traversable must be a non-empty 2-D array, got {mask.shape}"
+            )
         if mask.dtype != np.bool_:
-            raise ValueError(f"traversable must be a bool array, got dtype {mask.dtype}")
+            raise PlannerArgumentError(f"traversable must be a bool array, got dtype {mask.dtype}")
         height, width = mask.shape
         stride = width + 2
         nodes = (height + 2) * stride

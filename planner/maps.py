@@ -54,7 +54,7 @@ import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
 
-from planner.errors import MapFormatError, MapTooLargeError
+from planner.errors import MapFormatError, MapTooLargeError, PlannerArgumentError
 from planner.grid import OccupancyGrid
 from planner.movingai import DEFAULT_MAX_CELLS, read_movingai_map
 
@@ -368,7 +368,7 @@ def _load_npy(name: str, resolution_m: float | None, max_cells: int) -> Occupanc
             elif version in ((2, 0), (3, 0)):
                 shape, _fortran, dtype = np.lib.format.read_array_header_2_0(stream)
             else:
-                raise ValueError(f"unsupported .npy version {version}")
+                raise PlannerArgumentError(f"unsupported .npy version {version}")
         except _NPY_HEADER_ERRORS as exc:
             raise MapFormatError(f"bad .npy header: {exc}", path=name, field="header") from exc
         if len(shape) != 2 or shape[0] < 1 or shape[1] < 1:

@@ -16,6 +16,7 @@ import numpy as np
 
 from planner import _clearance_kernels as _k
 from planner.distance import EDGES
+from planner.errors import PlannerArgumentError
 from planner.grid import OccupancyGrid
 
 __all__ = ["MotionChecker", "motion_checker"]
@@ -47,7 +48,7 @@ class MotionChecker:
     def __init__(self, grid: OccupancyGrid, edge: str = "open",
                  centre_cells: np.ndarray | None = None) -> None:
         if edge not in EDGES:
-            raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
+            raise PlannerArgumentError(f"edge must be one of {EDGES}, got {edge!r}")
         self.blocked = grid.blocked
         self.edge = edge
         self.wall = edge == "wall"
@@ -57,7 +58,7 @@ class MotionChecker:
         else:
             centre = np.ascontiguousarray(centre_cells, dtype=np.float64)
             if centre.shape != self.blocked.shape:
-                raise ValueError(
+                raise PlannerArgumentError(
                     f"centre_cells has shape {centre.shape}, the grid {self.blocked.shape}"
                 )
             if centre.flags.writeable:
@@ -88,5 +89,5 @@ class MotionChecker:
 def motion_checker(grid: OccupancyGrid, edge: str = "open") -> MotionChecker:
     """The checker of `grid` under `edge`, kept by the grid (built on first use)."""
     if edge not in EDGES:
-        raise ValueError(f"edge must be one of {EDGES}, got {edge!r}")
+        raise PlannerArgumentError(f"edge must be one of {EDGES}, got {edge!r}")
     return grid.derived.get(("motion", edge), lambda: MotionChecker(grid, edge))

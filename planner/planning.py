@@ -32,7 +32,7 @@ from scipy import ndimage
 from planner import _subcell
 from planner._graph import bottleneck_between, descending_order, dijkstra_path
 from planner.clearance import polyline_clearance_m
-from planner.errors import EndpointError, NoPathError
+from planner.errors import EndpointError, NoPathError, PlannerArgumentError, PlannerTypeError
 from planner.grid import DroneSpec, OccupancyGrid
 from planner.inflation import InflatedGrid, inflate
 from planner.jps import JumpPointSearch
@@ -83,7 +83,7 @@ def _as_inflated(inflated_or_grid: Any) -> InflatedGrid:
         return grid.derived.get(
             "point_robot", lambda: inflate(grid, DroneSpec(radius_m=0.0), mode="none")
         )
-    raise TypeError(
+    raise PlannerTypeError(
         f"plan_path needs an InflatedGrid or OccupancyGrid, got {type(inflated_or_grid).__name__}"
     )
 
@@ -142,7 +142,9 @@ def plan_path(
         isinstance(snap_within_m, (int, float)) and not isinstance(snap_within_m, bool)
         and math.isfinite(snap_within_m) and snap_within_m >= 0
     ):
-        raise ValueError(f"snap_within_m must be a finite number >= 0, got {snap_within_m!r}")
+        raise PlannerArgumentError(
+            f"snap_within_m must be a finite number >= 0, got {snap_within_m!r}"
+        )
     start, start_from = _endpoint(inflated, "start", start, snap_within_m)
     goal, goal_from = _endpoint(inflated, "goal", goal, snap_within_m)
     parts, expansions, start_in_band, goal_in_band = _route(inflated, start, goal)

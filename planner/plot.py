@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.errors import PlannerArgumentError
+
 __all__ = ["plot_plan"]
 
 _FREE = (1.0, 1.0, 1.0, 1.0)
@@ -241,7 +243,7 @@ def plot_plan(
 
     out = out_png if hasattr(out_png, "write") else Path(out_png)
     if max_pixels < 1:
-        raise ValueError(f"max_pixels must be >= 1, got {max_pixels}")
+        raise PlannerArgumentError(f"max_pixels must be >= 1, got {max_pixels}")
     grid = inflated.grid
     h, w = grid.height, grid.width
     drone = inflated.drone
@@ -322,7 +324,7 @@ def plot_plan(
     if trajectory is not None:
         tr = np.asarray(trajectory, dtype=float)
         if tr.ndim != 2 or tr.shape[1] != 2:
-            raise ValueError(f"trajectory must have shape (N, 2), got {tr.shape}")
+            raise PlannerArgumentError(f"trajectory must have shape (N, 2), got {tr.shape}")
         if len(tr):
             ax.plot(tr[:, 0], tr[:, 1], color="#9467bd", lw=lw, ls="--", zorder=7)
             handles.append(Line2D([], [], color="#9467bd", lw=lw, ls="--",

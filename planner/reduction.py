@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import _reduction_kernels as _rk
+from planner.errors import PlannerArgumentError
 from planner.motion import motion_checker
 
 __all__ = ["Reduction", "candidate_indices", "reduce_path", "reduce_points", "reduce_waypoints"]
@@ -110,20 +111,20 @@ class Reduction:
 def _validate_cells(cells, grid) -> np.ndarray:
     arr = np.asarray(cells)
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
-        raise ValueError(f"cells must have shape (N, 2) with N >= 1, got {arr.shape}")
+        raise PlannerArgumentError(f"cells must have shape (N, 2) with N >= 1, got {arr.shape}")
     if arr.dtype != np.int64:
         if not np.issubdtype(arr.dtype, np.integer) and (
             not np.all(np.isfinite(arr)) or not np.all(arr == np.round(arr))
         ):
-            raise ValueError("cells must hold integer cell coordinates")
+            raise PlannerArgumentError("cells must hold integer cell coordinates")
         arr = arr.astype(np.int64)
     arr = np.ascontiguousarray(arr)
     code, k = _rk.check_cells(arr, grid.width, grid.height)
     if code == 1:
         bad = tuple(int(v) for v in arr[k])
-        raise ValueError(f"cell {bad} lies outside the {grid.width}x{grid.height} map")
+        raise PlannerArgumentError(f"cell {bad} lies outside the {grid.width}x{grid.height} map")
     if code == 2:
-        raise ValueError(
+        raise PlannerArgumentError(
             f"cells {tuple(arr[k])} -> {tuple(arr[k + 1])} is not a step to an 8-neighbour"
         )
     return arr
@@ -142,7 +143,7 @@ def candidate_indices(cells: np.ndarray, jump_points) -> np.ndarray:
     cand, bad = _rk.candidates(pts, jp)
     if bad >= 0:
         x, y = (int(v) for v in jp[bad])
-        raise ValueError(f"jump point {(x, y)} is not on the cell path")
+        raise PlannerArgumentError(f"jump point {(x, y)} is not on the cell path")
     return cand
 
 
@@ -211,7 +212,9 @@ def reduce_points(inflated, pts, q_cells, own_cells, cand, required_m=None) -> R
         # Pointwise targets for chords: the given field instead of the mode's requirement.
         chord_req = np.ascontiguousarray(required_m, dtype=np.float64)
         if chord_req.shape != grid.shape:
-            raise ValueError(f"required_m has shape {chord_req.shape}, the grid {grid.shape}")
+            raise PlannerArgumentError(
+                f"required_m has shape {chord_req.shape}, the grid {grid.shape}"
+            )
     q_given = _NO_TARGETS if q_cells is None else np.ascontiguousarray(q_cells, dtype=np.float64)
     own = np.ascontiguousarray(np.asarray(own_cells, dtype=np.int64).reshape(-1, 2))
     cand = np.ascontiguousarray(cand, dtype=np.int64) if len(pts) > 1 else _FIRST_ONLY

@@ -54,6 +54,72 @@ def test_bad_vehicle_arguments_raise_bridge_value_errors(make):
     assert _exit_code(caught.value) == 2
 
 
+def _room():
+    from planner import OccupancyGrid
+
+    return OccupancyGrid(blocked=np.zeros((4, 5), dtype=bool), resolution_m=0.5)
+
+
+def _plan(**kw):
+    from planner import DroneSpec, inflate, plan_path
+
+    inflated = inflate(_room(), DroneSpec(radius_m=0.2, safety_margin_m=0.1))
+    return plan_path(inflated, (0, 0), (4, 3), **kw)
+
+
+def _argument_cases():
+    from planner import DroneSpec, JumpPointSearch, OccupancyGrid, clearance_field, inflate
+
+    drone = DroneSpec(radius_m=0.2, safety_margin_m=0.1)
+    return [
+        ("grid-1d", lambda: OccupancyGrid(blocked=np.zeros(5, dtype=bool))),
+        ("resolution", lambda: OccupancyGrid(blocked=np.zeros((2, 2), dtype=bool),
+                                             resolution_m=0.0)),
+        ("mode", lambda: inflate(_room(), drone, mode="paper")),
+        ("edge", lambda: inflate(_room(), drone, edge="torus")),
+        ("jps-dtype", lambda: JumpPointSearch(np.ones((3, 3), dtype=np.int8))),
+        ("field-edge", lambda: clearance_field(np.zeros((3, 3), dtype=bool), 1.0, edge="x")),
+        ("snap", lambda: _plan(snap_within_m=-1.0)),
+    ]
+
+
+@pytest.mark.parametrize("case", _argument_cases(), ids=lambda case: case[0])
+def test_bad_planner_arguments_raise_planner_errors(case):
+    from planner.errors import PlannerArgumentError, PlannerError
+
+    with pytest.raises(PlannerArgumentError) as caught:
+        case[1]()
+    assert isinstance(caught.value, PlannerError) and isinstance(caught.value, ValueError)
+    assert _exit_code(caught.value) == 2
+
+
+def test_a_wrong_type_to_the_planner_is_a_planner_type_error():
+    from planner import DroneSpec, inflate
+    from planner.errors import PlannerError, PlannerTypeError
+
+    with pytest.raises(PlannerTypeError) as caught:
+        inflate(np.zeros((3, 3), dtype=bool), DroneSpec(radius_m=0.2, safety_margin_m=0.1))
+    assert isinstance(caught.value, PlannerError) and isinstance(caught.value, TypeError)
+    assert _exit_code(caught.value) == 2
+
+
+def test_the_planner_raises_no_bare_builtin_errors():
+    # Every raise in planner/ is one of the planner's own errors (an AST walk, not a grep:
+    # a re-raise of a caught error is fine, a new ValueError is not).
+    import ast
+    from pathlib import Path
+
+    bare = {"ValueError", "TypeError", "KeyError", "RuntimeError", "IndexError"}
+    found = []
+    for path in sorted((Path(__file__).parents[1] / "planner").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Raise) and node.exc is not None:
+                call = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+                if isinstance(call, ast.Name) and call.id in bare:
+                    found.append(f"{path.name}:{node.lineno} {call.id}")
+    assert found == []
+
+
 def test_measuring_a_flight_that_never_happened_is_a_flight_check_error():
     from missionctl.pipeline import trajectory_clearance
     from missions.georef import GeoReference
