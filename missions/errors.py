@@ -10,6 +10,7 @@ Tree::
     ├── SiteEndpointError(ValueError)    a lat/lon start or goal lies in (or off) the site: names
     │                                    the footprint or no-fly zone
     ├── MissionValueError(ValueError)    a value is out of range (coordinates, NaN altitude, ...)
+    ├── MissionTypeError(TypeError)      a value of the wrong type (a string where a number goes)
     └── GeoReferenceError(ValueError)    bad origin / rotation / resolution
 """
 
@@ -19,6 +20,7 @@ __all__ = [
     "GeoReferenceError",
     "MissionError",
     "MissionFileError",
+    "MissionTypeError",
     "MissionValueError",
     "ScenarioError",
     "SiteEndpointError",
@@ -88,6 +90,10 @@ class ScenarioError(MissionFileError):
 
 class MissionValueError(MissionError, ValueError):
     """A mission value is out of range or not a number."""
+
+
+class MissionTypeError(MissionError, TypeError):
+    """A mission value has the wrong type (e.g. a string for a coordinate)."""
 
 
 class GeoReferenceError(MissionError, ValueError):

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, fields
 from enum import IntEnum
 
-from missions.errors import MissionValueError
+from missions.errors import MissionTypeError, MissionValueError
 
 __all__ = ["Command", "Frame", "MissionItem", "MissionType"]
 
@@ -95,14 +95,14 @@ class MissionItem:
         for name, (low, high) in _RANGES.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
-                raise TypeError(f"MissionItem.{name} must be an int, got {value!r}")
+                raise MissionTypeError(f"MissionItem.{name} must be an int, got {value!r}")
             if not low <= value <= high:
                 raise MissionValueError(f"MissionItem.{name}={value} is outside [{low}, {high}]")
             object.__setattr__(self, name, int(value))
         for name in ("param1", "param2", "param3", "param4", "z"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise TypeError(f"MissionItem.{name} must be a number, got {value!r}")
+                raise MissionTypeError(f"MissionItem.{name} must be a number, got {value!r}")
             if math.isinf(value):
                 raise MissionValueError(f"MissionItem.{name} must not be infinite")
             object.__setattr__(self, name, float(value))

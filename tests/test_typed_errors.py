@@ -18,7 +18,7 @@ from mavlink_bridge.loopback import FaultSpec, FlightParams, LoopbackAutopilot
 from mavlink_bridge.loopback.transfer import VehicleTimings
 from mavlink_bridge.loopback.vehicle import HeartbeatState
 from missionctl.cli import _exit_code
-from missions.errors import MissionError, MissionValueError
+from missions.errors import MissionError, MissionTypeError, MissionValueError
 from missions.firmware import profile_of
 from missions.geofence import polygon_items
 from missions.items import MissionItem
@@ -30,11 +30,13 @@ from missions.items import MissionItem
     lambda: MissionItem(seq=0, frame=3, command=16, param1=math.inf),
     lambda: polygon_items(np.array([47.0, 47.1]), np.array([8.0, 8.0]), inclusion=True),
     lambda: profile_of("apm"),
-], ids=["frame", "nan-z", "inf-param", "two-vertex-fence", "firmware"])
+    lambda: MissionItem(seq=0, frame=3, command=16, x="47.1"),
+    lambda: MissionItem(seq=0, frame=3, command=16, param1="2"),
+], ids=["frame", "nan-z", "inf-param", "two-vertex-fence", "firmware", "str-x", "str-param"])
 def test_bad_mission_values_raise_mission_errors(make):
-    with pytest.raises(MissionValueError) as caught:
+    with pytest.raises((MissionValueError, MissionTypeError)) as caught:
         make()
-    assert isinstance(caught.value, ValueError)
+    assert isinstance(caught.value, (ValueError, TypeError))
     assert _exit_code(caught.value) == 2
 
 
