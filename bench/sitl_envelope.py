@@ -122,6 +122,17 @@ def corner_metrics(points: np.ndarray, east: np.ndarray, north: np.ndarray) -> l
     return result
 
 
+def straight_metrics(points: np.ndarray, east: np.ndarray, north: np.ndarray, first: int) -> dict:
+    """Cross-track error on straight flight with no corner behind: the first leg up to sample
+    `first`, where the first corner's window starts (half-way along it). The vehicle starts it
+    from a hover over the first waypoint, just after the takeoff. (The last leg is not used:
+    it follows a 135-degree corner whose carried offset is still there half-way along it.)"""
+    pos = np.column_stack([east, north])[: first + 1]
+    d = (points[1] - points[0]) / np.linalg.norm(points[1] - points[0])
+    lateral = np.abs(_cross(d, (pos - points[0]).T))
+    return {"cross_track_m": round(float(lateral.max(initial=0.0)), 3)}
+
+
 def small_radius_metrics(doc: dict) -> dict:
     """How long the vehicle took to accept a 0.1 m-radius corner and how far it drifted."""
     t, east, north = track_enu(doc)
@@ -213,11 +224,11 @@ def _loopback_door_clearance(doc: dict) -> float:
     return trajectory_clearance(trajectory, grid, georef, edge="open").min_clearance_m
 
 
-def build(firmware: str = "px4") -> dict:
+def _turn_entries(pattern: str, straight: list[dict]):
     entries = []
-    params = None
-    version = None
-    for path in sorted(TRACKS.glob(f"{firmware}_turns_*.json")):
+    params: dict | None = None
+    version: str | None = None
+    for path in sorted(TRACKS.glob(pattern)):
         doc = json.loads(path.read_text())
         params = params or doc["params"]
         version = version or doc["firmware_version"]
@@ -225,7 +236,8 @@ def build(firmware: str = "px4") -> dict:
         points = np.asarray(doc["corners_enu_m"], dtype=np.float64)
         reached = {seq: stamp / 1000.0 for seq, stamp in doc["reached"]}
         waypoint_seqs = [row[0] for row in doc["mission"] if row[1] == 16]
-        for index, corner in enumerate(corner_metrics(points, east, north), start=1):
+        corners = corner_metrics(points, east, north)
+        for index, corner in enumerate(corners, start=1):
             # Time from reaching the previous waypoint to reaching this corner, against the
             # leg at the commanded speed: a vehicle that misses the acceptance radius and
             # circles (or wanders) shows here.
@@ -236,11 +248,68 @@ def build(firmware: str = "px4") -> dict:
             else:
                 corner["leg_s"] = None
             corner["leg_at_speed_s"] = round(leg / doc["speed_m_s"], 1)
+            # Missed: over twice the leg's time at speed plus braking (MPC_ACC_HOR) to reach
+            # the corner: the vehicle did not meet the acceptance radius and came back.
+            held = doc["params"]  # ArduCopter: WPNAV_ACCEL, cm/s/s
+            accel = held["MPC_ACC_HOR"] if "MPC_ACC_HOR" in held else held["WPNAV_ACCEL"] / 100
+            nominal = corner["leg_at_speed_s"] + doc["speed_m_s"] / accel
+            if doc.get("hold_s"):  # it stops at the previous corner, holds, speeds up again
+                nominal += doc["hold_s"] + doc["speed_m_s"] / accel
+            corner["missed"] = corner["leg_s"] is None or corner["leg_s"] > 2 * nominal
             entries.append(
                 {"speed_m_s": doc["speed_m_s"], "acceptance_radius_m": doc["acceptance_radius_m"],
-                 **corner, "track": path.name}
+                 **corner, **({"hold_s": doc["hold_s"]} if doc.get("hold_s") else {}),
+                 "load_avg_1m_max": doc.get("load_avg_1m_max"), "track": path.name}
             )  # fmt: skip
+        straight.append(
+            {"speed_m_s": doc["speed_m_s"], "acceptance_radius_m": doc["acceptance_radius_m"],
+             "hold_s": doc.get("hold_s", 0.0),
+             **straight_metrics(points, east, north, corners[0]["samples"][0]),
+             "track": path.name}
+        )  # fmt: skip
     entries.sort(key=lambda e: (e["speed_m_s"], e["turn_deg"], e["acceptance_radius_m"]))
+    return entries, params, version
+
+
+def acceptance_floor(entries: list[dict], small: list[dict]) -> dict:
+    """The smallest acceptance radius PX4 met at every measured corner without circling or
+    wandering (reaching the corner took at most twice the leg's time at speed plus braking),
+    and the radii where it did not."""
+    # A waypoint the vehicle takes over 5 s to accept once within 1 m of it is circled.
+    failed = {
+        s["acceptance_radius_m"]
+        for s in small
+        if not s["accepted"] or s["seconds_within_1m_to_accept"] > 5.0
+    }
+    slow: dict[float, list] = {}
+    for e in entries:
+        if e["missed"]:
+            slow.setdefault(e["acceptance_radius_m"], []).append(
+                [e["speed_m_s"], e["turn_deg"], e["leg_s"], e["track"]]
+            )
+    measured = {e["acceptance_radius_m"] for e in entries} | {
+        s["acceptance_radius_m"] for s in small
+    }
+    # A radius is usable at a speed where none of its corners there was missed; the floor is
+    # the smallest radius usable at some speed.
+    usable = {}
+    for e in entries:
+        usable.setdefault((e["speed_m_s"], e["acceptance_radius_m"]), True)
+        if e["missed"]:
+            usable[(e["speed_m_s"], e["acceptance_radius_m"])] = False
+    met = sorted({r for (_, r), ok in usable.items() if ok} & (measured - failed))
+    return {
+        "min_acceptance_radius_m": met[0] if met else None,
+        "usable": sorted([v, r] for (v, r), ok in usable.items() if ok),
+        "circled_radii_m": sorted(failed),
+        "slow_corners": {f"{k:g}": v for k, v in sorted(slow.items())},
+    }
+
+
+def build(firmware: str = "px4") -> dict:
+    straight: list[dict] = []
+    entries, params, version = _turn_entries(f"{firmware}_turns_*.json", straight)
+    holds, _, _ = _turn_entries(f"{firmware}_hold_*.json", straight)
     small = [
         small_radius_metrics(json.loads(p.read_text()))
         for p in sorted(TRACKS.glob(f"{firmware}_small_radius_*.json"))
@@ -261,6 +330,22 @@ def build(firmware: str = "px4") -> dict:
                                        "flown_min_at_cell", "finished")}
             | {"speed_m_s": speed, **extra, "track": path.name}
         )  # fmt: skip
+    family = []
+    for path in (sorted(TRACKS.glob(f"{firmware}_door*.json"))
+                 + sorted(TRACKS.glob(f"{firmware}_bend*.json"))):  # fmt: skip
+        doc = json.loads(path.read_text())
+        family.append(
+            {key: doc.get(key) for key in ("family", "cells", "drone_radius_m", "safety_margin_m",
+                                           "planned_min_clearance_m",
+                                           "worst_case_flown_clearance_m",
+                                           "flown_min_clearance_m", "flown_min_at_cell",
+                                           "finished", "load_avg_1m_max")}
+            | {"track": path.name}
+        )  # fmt: skip
+    straight.sort(key=lambda e: (e["hold_s"], e["speed_m_s"], e["acceptance_radius_m"]))
+    by_speed: dict[float, float] = {}
+    for e in straight:
+        by_speed[e["speed_m_s"]] = max(by_speed.get(e["speed_m_s"], 0.0), e["cross_track_m"])
     loads = sorted(
         {tuple(json.loads(p.read_text()).get("load_average_before") or ())
          for p in TRACKS.glob(f"{firmware}_*.json")} - {()}
@@ -283,10 +368,25 @@ def build(firmware: str = "px4") -> dict:
             "leg_s": "seconds from reaching the previous waypoint to reaching this corner "
             "(MISSION_ITEM_REACHED; null: not reached)",
             "leg_at_speed_s": "the incoming leg's length over the commanded speed",
+            "missed": "leg_s over twice leg_at_speed_s plus braking: the vehicle missed the "
+            "acceptance radius and came back; such (speed, radius) pairs are not used",
+            "hold_corners": "the same measurements where every corner waypoint has a hold "
+            "time (param1 > 0): PX4 decelerates to the waypoint and stops",
+            "cross_track_m": "max distance from the leg on straight flight with no corner "
+            "behind (the first leg, from a hover after the takeoff, to half-way)",
+            "load_avg_1m_max": "the recording machine's highest 1-minute load average during "
+            "the flight (SIH runs in real time; null: not recorded)",
         },
         "corners": entries,
+        "hold_corners": holds,
+        "straight_legs": straight,
+        "straight_cross_track_m": [
+            {"speed_m_s": v, "cross_track_m": by_speed[v]} for v in sorted(by_speed)
+        ],
+        "acceptance_radius_floor": acceptance_floor(entries, small),
         "small_acceptance_radius": small,
         "wall_door": doors,
+        "door_bend_family": family,
     }
     if firmware == "ardupilot":
         # The grid's axes, set per flight: not one value the whole envelope holds for.
@@ -341,6 +441,21 @@ def compare_loopback(envelope: dict) -> dict:
     return {"corners": corners, "wall_door": doors}
 
 
+def markdown_tables(envelope: dict) -> str:
+    """The README tables: corners flown through, corners with a stop, straight legs, and the
+    door / bend family flights."""
+    parts = [markdown_table(envelope), "", "With a 1 s stop at every corner (hold time):", ""]
+    parts.append(markdown_table({**envelope, "corners": envelope["hold_corners"]}))
+    parts += ["", "| speed m/s | straight-leg cross-track m | load (1-min average, max) |",
+              "|---:|---:|---|"]
+    for row in envelope["straight_cross_track_m"]:
+        loads = sorted({str(e.get("load_avg_1m_max")) for e in envelope["corners"]
+                        + envelope["hold_corners"] if e["speed_m_s"] == row["speed_m_s"]})
+        parts.append(f"| {row['speed_m_s']:g} | {row['cross_track_m']:.3f} | "
+                     f"{', '.join(loads)} |")
+    return "\n".join(parts)
+
+
 def markdown_table(envelope: dict) -> str:
     """Rows (speed, turn), one column per acceptance radius: ``outside / inside`` metres, and
     ``(N s)`` where the vehicle took over twice the leg's time (at speed, plus speeding up and
@@ -362,13 +477,10 @@ def markdown_table(envelope: dict) -> str:
                 cells.append("not measured")
                 continue
             e = found[0]
-            # Twice the time of the leg at speed plus speeding up and braking at MPC_ACC_HOR
-            # (ArduCopter: WPNAV_ACCEL, cm/s/s).
-            held = envelope["holds_for_params"]
-            accel = held["MPC_ACC_HOR"] if "MPC_ACC_HOR" in held else held["WPNAV_ACCEL"] / 100
-            nominal = e["leg_at_speed_s"] + speed / accel
-            slow = e["leg_s"] is None or e["leg_s"] > 2 * nominal
-            extra = f" ({e['leg_s']:g} s)" if slow and e["leg_s"] is not None else ""
+            # Missed: the vehicle took over twice the leg's time (at speed, plus speeding up
+            # and braking) to reach the corner (`missed` in the envelope).
+            slow = e.get("missed", False)
+            extra = f" (missed, {e['leg_s']:g} s)" if slow and e["leg_s"] is not None else ""
             cells.append(f"{e['outside_m']:.2f} / {e['inside_m']:.2f}{extra}")
         lines.append(f"| {speed:g} | {turn:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -395,7 +507,7 @@ def main(argv=None) -> int:
             f"{e['outside_m']:8.3f} {e['inside_m']:7.3f} {e['closest_to_corner_m']:8.3f} "
             f"{e['offset_next_leg_m']:9.3f} {e['max_offset_next_leg_m']:9.3f}"
         )
-    print(markdown_table(envelope))
+    print(markdown_tables(envelope))
     for s in envelope["small_acceptance_radius"]:
         print("small radius:", s)
     for d in envelope["wall_door"]:

@@ -191,6 +191,20 @@ class DemoReport:
             f"flown min clearance {self.flown_min_clearance_m:.3f} m vs drone radius "
             f"{self.radius_m:g} m: {verdict}"
         )
+        if p.flown is not None:
+            # The loopback flies a point-mass model, not PX4's recorded deviations: the
+            # guarantee is the worst case under the envelope, which the simulation must not
+            # undercut.
+            lines.append(
+                f"worst-case flown clearance under the tracking envelope of "
+                f"{p.flown.envelope_version}: {p.flown.worst_clearance_m:.3f} m (the simulated "
+                "flight above is a point-mass model, not fitted to it)"
+            )
+        else:
+            lines.append(
+                "WARNING flown clearance on a real autopilot not guaranteed: no tracking "
+                "envelope applied (--flight-envelope none, or none measured for the firmware)"
+            )
         for kind, file in p.files.items():
             if kind != "figure":
                 lines.append(f"wrote {kind}: {file}")
@@ -271,6 +285,7 @@ def run_demo(
     time_scale: float = 25.0,
     progress: Callable[[int, int], None] | None = None,
     check: bool = True,
+    flight_envelope: str = "measured",
 ) -> DemoReport:
     """Plan, write, upload to an in-process autopilot, verify, fly, and measure.
 
@@ -285,13 +300,15 @@ def run_demo(
         Upload progress ``(done, total)``.
     check : bool
         Call `DemoReport.check` before returning.
+    flight_envelope : {"measured", "none"}
+        As `plan_scenario`.
 
     Raises
     ------
     planner.PlannerError, missions.MissionError, BridgeError
         As `plan_scenario` and the transfers; `FlightCheckError` when `check` fails.
     """
-    plan = plan_scenario(scenario, out_dir, figure=False)
+    plan = plan_scenario(scenario, out_dir, figure=False, flight_envelope=flight_envelope)
     comparisons = tuple(compare_mode(plan.scenario, mode, grid=plan.grid)
                         for mode in scenario.compare_modes if mode != scenario.mode)
     profile = scenario.profile

@@ -110,13 +110,14 @@ def fly_scenario(
     params: Mapping[str, float] | None = None,
     flight_timeout_s: float = 900.0,
     progress: Callable[[int, int], None] | None = None,
+    flight_envelope: str = "measured",
 ) -> FlyReport:
     """Plan `scenario`, upload it to the vehicle at `connect`, fly it, measure it.
 
     The vehicle must stand at the plan's home (the start cell): the route is checked from
     there. For ArduPilot, `ardupilot_params` are set unless `params` gives others.
     """
-    plan = plan_scenario(scenario, out_dir, figure=False)
+    plan = plan_scenario(scenario, out_dir, figure=False, flight_envelope=flight_envelope)
     with open_link(connect, signing_key=signing_key, timeout_s=timeout_s) as link:
         client = MissionClient(link)
         firmware = client.firmware

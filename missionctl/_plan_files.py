@@ -23,7 +23,7 @@ from missions import (
     GeoReference,
     Mission,
     MissionFileError,
-    build_mission,
+    build_mission_flown,
     plan_legs,
     write_mission,
 )
@@ -229,6 +229,9 @@ class PlanResult:
     site : missions.site.SiteGrid or None
         For a site map (GeoJSON / KML): the features in metres, which of them block, the
         endpoints; ``scenario`` then has its lat/lon endpoints resolved to cells.
+    flown : missions.flown.FlownPlan or None
+        The speeds, radii and stops chosen under the firmware's tracking envelope, and the
+        worst-case flown clearance under it; None without a measured envelope.
     """
 
     scenario: Scenario
@@ -243,6 +246,7 @@ class PlanResult:
     timings_s: dict[str, float] = field(default_factory=dict)
     rtl_line_clearance_m: float | None = None
     site: SiteGrid | None = None
+    flown: Any = None
 
     @property
     def coefficient_range(self) -> tuple[float, float]:
@@ -281,6 +285,9 @@ class PlanResult:
             "length_m": float(self.path.waypoints_length_m),
             "grid_length_m": float(self.path.length_m),
             "min_clearance_m": finite_or_none(self.path.min_clearance_m),
+            "worst_case_flown_clearance_m": (
+                None if self.flown is None else round(self.flown.worst_clearance_m, 4)
+            ),
             "expansions": int(self.path.expansions),
             "legs_below_radius": int(sum(getattr(leg, "legs_below_radius", 0) for leg in
                                          self.legs)),
@@ -351,6 +358,17 @@ class PlanResult:
             f"mission: {len(self.mission.items)} items for {self.mission.firmware}, "
             f"{len(self.mission.fence)} fence items",
         ]
+        if self.flown is not None:
+            lines.append(
+                f"worst-case flown clearance {self.flown.worst_clearance_m:.3f} m under the "
+                f"tracking envelope of {self.flown.envelope_version} (r = "
+                f"{self.drone.radius_m:g} m)"
+            )
+        else:
+            lines.append(
+                f"WARNING flown clearance not guaranteed for {self.mission.firmware}: the min "
+                "clearance above is for the drawn route (no tracking envelope applied)"
+            )
         below = sum(getattr(leg, "legs_below_radius", 0) for leg in self.legs)
         if below:
             lines.append(
@@ -550,7 +568,8 @@ def _plan_core(scenario: Scenario, mode: str | None = None, grid=None, *,
 
 def plan_scenario(scenario: Scenario, out_dir: str | os.PathLike | None, *,
                   figure: bool = True, trajectory_xy=None, remove_stale_figure: bool = False,
-                  on_stage: StageCallback | None = None) -> PlanResult:
+                  on_stage: StageCallback | None = None,
+                  flight_envelope: str = "measured") -> PlanResult:
     """Plan `scenario` and write its mission files (and figure) into `out_dir`.
 
     Files are named after the scenario: ``NAME.plan``, ``NAME.waypoints``, ``NAME.geojson``,
@@ -569,6 +588,10 @@ def plan_scenario(scenario: Scenario, out_dir: str | os.PathLike | None, *,
     on_stage : callable(stage), optional
         Called as each stage starts: ``"load"``, ``"inflate"``, ``"plan"``, ``"build"``,
         ``"write"``, ``"figure"`` (for progress on large maps).
+    flight_envelope : {"measured", "none"}
+        ``measured``: the mission keeps clearance >= r under the firmware's measured tracking
+        envelope, or planning is refused (`missions.flown.FlownClearanceError`); ``none``: the
+        drawn route only, and the summary says the flown clearance is not guaranteed.
 
     Raises
     ------
@@ -597,8 +620,10 @@ def plan_scenario(scenario: Scenario, out_dir: str | os.PathLike | None, *,
         firmware=scenario.firmware,
         end_action=scenario.end_action,
         hold_s=scenario.hold_s,
+        # The flown track keeps r under the measured envelope, or planning is refused.
+        envelope={"measured": "auto", "none": "none"}[flight_envelope],
     )
-    mission = build_mission(legs, inflated, georef, drone, settings)
+    mission, flown = build_mission_flown(legs, inflated, georef, drone, settings)
     if scenario.hold_s > 0 and len(mission.items):
         mission = _hold_at_final_goal(mission, scenario.hold_s)
     path = _grid_path_of_legs(legs)
@@ -649,6 +674,7 @@ def plan_scenario(scenario: Scenario, out_dir: str | os.PathLike | None, *,
         timings_s=timings,
         rtl_line_clearance_m=rtl_clearance,
         site=site,
+        flown=flown,
     )
 
 

@@ -156,6 +156,7 @@ def upload_file(
     on_stage: Callable[[str], None] | None = None,
     force: bool = False,
     max_home_distance_m: float = DEFAULT_MAX_HOME_DISTANCE_M,
+    flight_envelope: str = "measured",
 ) -> TransferReport:
     """Upload a mission file, or a scenario's planned mission, verifying by readback.
 
@@ -198,7 +199,8 @@ def upload_file(
         # Only a scenario needs the planner (numba, scipy): a mission file is sent without it.
         from missionctl._plan_files import plan_scenario
 
-        mission = plan_scenario(scenario, None, on_stage=on_stage).mission
+        mission = plan_scenario(scenario, None, on_stage=on_stage,
+                                flight_envelope=flight_envelope).mission
         link = scenario.link
         connect = connect or link.connect
         signing_key = signing_key if signing_key is not None else link.signing_key

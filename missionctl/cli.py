@@ -256,6 +256,12 @@ def _build_parser() -> _Parser:
                       help="autopilot the mission is numbered for")
     plan.add_argument("--end", choices=("land", "rtl", "loiter"), help="end action")
     plan.add_argument(
+        "--flight-envelope", choices=("measured", "none"), default="measured",
+        help="measured (default): keep clearance >= r as flown under the firmware's measured "
+        "tracking envelope, or refuse (exit 3); none: the drawn route only, flown clearance "
+        "not guaranteed",
+    )  # fmt: skip
+    plan.add_argument(
         "--out", metavar="DIR",
         help="output directory, created (with parents) if missing (default: .)"
     )
@@ -274,6 +280,10 @@ def _build_parser() -> _Parser:
         "items) and prove it by downloading it again. A scenario YAML is planned first and "
         "its link section (connect, signing_key, timeout_s) is used unless flags override it.",
     )
+    upload.add_argument(
+        "--flight-envelope", choices=("measured", "none"), default="measured",
+        help="for a scenario, as for plan: measured (default) or none",
+    )  # fmt: skip
     upload.add_argument("file", help=".plan, .waypoints or .geojson mission, or scenario YAML")
     _link_options(upload, connect_required=False)
     upload.add_argument("--no-verify", action="store_true", help="skip the readback check")
@@ -375,6 +385,10 @@ def _build_parser() -> _Parser:
     demo.add_argument(
         "--speedup", type=_positive, default=25.0, metavar="X", help="simulation speed (25)"
     )
+    demo.add_argument(
+        "--flight-envelope", choices=("measured", "none"), default="measured",
+        help="as for plan: measured (default) or none (flown clearance not guaranteed)",
+    )  # fmt: skip
     demo.add_argument("--json", action="store_true", help="print one JSON object")
 
     fly = commands.add_parser(
@@ -480,7 +494,8 @@ def _cmd_plan(args) -> int:
     try:
         with _console.compile_notice(args.console):
             result = pipeline.plan_scenario(scenario, out_dir, figure=not args.no_figure,
-                                            remove_stale_figure=True, on_stage=stages)
+                                            remove_stale_figure=True, on_stage=stages,
+                                            flight_envelope=args.flight_envelope)
     finally:
         stages.close()
     if args.json:
@@ -528,6 +543,7 @@ def _cmd_upload(args) -> int:
                 progress=progress,
                 readback_progress=readback,
                 on_stage=stages,
+                flight_envelope=args.flight_envelope,
                 **_link_kwargs(args),
             )
     finally:
@@ -607,7 +623,8 @@ def _cmd_demo(args) -> int:
     progress.enabled = progress.enabled and not args.json
     with _console.compile_notice(args.console), progress, args.console.foreign_output():
         report = pipeline.run_demo(
-            scenario, out_dir, time_scale=args.speedup, progress=progress, check=False
+            scenario, out_dir, time_scale=args.speedup, progress=progress, check=False,
+            flight_envelope=args.flight_envelope,
         )
     if not args.json:
         _print_summary(args, report.summary_lines())
@@ -658,10 +675,11 @@ _COMMANDS: dict[str, Callable] = {
 def _exit_code(exc: BaseException) -> int | None:
     """The documented exit code for one of our error roots, None for anything else."""
     from missions.errors import MissionError
+    from missions.flown import FlownClearanceError
     from planner.errors import NoPathError, PlannerError
 
-    if isinstance(exc, NoPathError):
-        return EXIT_NO_PATH
+    if isinstance(exc, (NoPathError, FlownClearanceError)):
+        return EXIT_NO_PATH  # no route / planning refused (nothing flyable keeps r)
     if isinstance(exc, (PlannerError, MissionError)):
         return EXIT_BAD_INPUT
     # mavlink_bridge.errors imports pymavlink: if nothing loaded it, `exc` cannot be one of

@@ -55,9 +55,19 @@ from missions.scenario import (
 )
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
-    from missions.builder import END_ACTIONS, FENCE_MODES, FlightSettings, build_mission, plan_legs
+    from missions.builder import (
+        END_ACTIONS,
+        FENCE_MODES,
+        FlightSettings,
+        build_mission,
+        build_mission_flown,
+        plan_legs,
+    )
 
-_BUILDER_NAMES = ("END_ACTIONS", "FENCE_MODES", "FlightSettings", "build_mission", "plan_legs")
+_BUILDER_NAMES = (
+    "END_ACTIONS", "FENCE_MODES", "FlightSettings", "build_mission", "build_mission_flown",
+    "plan_legs",
+)  # fmt: skip
 
 __all__ = [
     "DEFAULT_SCENARIO",
@@ -92,6 +102,7 @@ __all__ = [
     "Waypoint",
     "build_geofence",
     "build_mission",
+    "build_mission_flown",
     "bundled_scenarios",
     "dumps_mission",
     "from_item",

@@ -26,8 +26,10 @@ import numpy as np
 
 import planner
 from missions._clearance import corner_slack_m
+from missions.envelope import envelope_path, load_envelope
 from missions.errors import MissionValueError
 from missions.firmware import profile_of
+from missions.flown import FlownPlan, plan_flown, split_tight_segments
 from missions.geofence import build_geofence
 from missions.georef import GeoReference
 from missions.mission import FIRMWARES, HomePosition, Mission
@@ -43,8 +45,16 @@ from missions.model import (
     e7_to_deg,
     to_item,
 )
+from planner.clearance import point_clearance_m, segment_clearance_m
 
-__all__ = ["END_ACTIONS", "FENCE_MODES", "FlightSettings", "build_mission", "plan_legs"]
+__all__ = [
+    "END_ACTIONS",
+    "FENCE_MODES",
+    "FlightSettings",
+    "build_mission",
+    "build_mission_flown",
+    "plan_legs",
+]
 
 END_ACTIONS = ("land", "rtl", "loiter")
 FENCE_MODES = ("none", "boundary", "obstacles")
@@ -90,6 +100,14 @@ class FlightSettings:
     fence : {"none", "boundary", "obstacles"}
         Geofence to attach: none, the map boundary, or the boundary plus exclusion
         polygons around large obstacles.
+    envelope : {"auto", "none"}
+        ``auto`` (what `missionctl plan` / `demo` / `fly` use): fly the route under the
+        firmware's measured tracking envelope (`missions.flown`): approach and exit waypoints
+        around tight places, per-leg speeds, acceptance radii and stops that keep the flown
+        clearance >= r, or refuse (`FlownClearanceError`). Without a measured envelope for
+        the firmware the mission is built for the drawn route and says so in a WARNING note.
+        ``none`` (the library default): the drawn route only (acceptance radius = corner
+        slack), with no claim about the flown track.
     """
 
     cruise_alt_m: float
@@ -101,6 +119,7 @@ class FlightSettings:
     min_acceptance_radius_m: float = 0.1
     max_acceptance_radius_m: float = 5.0
     fence: str = "boundary"
+    envelope: str = "none"
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -138,6 +157,8 @@ class FlightSettings:
             )
         if self.fence not in FENCE_MODES:
             raise MissionValueError(f"fence must be one of {FENCE_MODES}, got {self.fence!r}")
+        if self.envelope not in ("auto", "none"):
+            raise MissionValueError(f"envelope must be 'auto' or 'none', got {self.envelope!r}")
 
     @property
     def effective_takeoff_alt_m(self) -> float:
@@ -196,6 +217,18 @@ def build_mission(
     drone: planner.DroneSpec,
     settings: FlightSettings,
 ) -> Mission:
+    """Turn one planned path, or consecutive legs, into a `Mission` (see
+    `build_mission_flown`, which also returns the choices made under the envelope)."""
+    return build_mission_flown(path_or_paths, inflated, georef, drone, settings)[0]
+
+
+def build_mission_flown(
+    path_or_paths: planner.GridPath | Sequence[planner.GridPath],
+    inflated: planner.InflatedGrid,
+    georef: GeoReference,
+    drone: planner.DroneSpec,
+    settings: FlightSettings,
+) -> tuple[Mission, FlownPlan | None]:
     """Turn one planned path, or consecutive legs, into a `Mission`.
 
     Parameters
@@ -214,6 +247,14 @@ def build_mission(
     Mission
         Numbered for ``settings.firmware``; `Mission.notes` says which acceptance radii
         were clamped and, for ArduPilot, the largest safe WPNAV_RADIUS.
+    FlownPlan or None
+        The speeds, radii and stops chosen under the firmware's tracking envelope and the
+        worst-case flown clearance; None when the mission is for the drawn route only.
+
+    Raises
+    ------
+    FlownClearanceError
+        Under the envelope no speed, radius or stop keeps clearance >= r somewhere.
     """
     paths = [path_or_paths] if isinstance(path_or_paths, planner.GridPath) else list(path_or_paths)
     if not paths:
@@ -237,6 +278,8 @@ def build_mission(
         )
 
     polyline, joins = _join(paths)
+    if settings.envelope == "auto" and envelope_path(settings.firmware) is not None:
+        polyline, joins = _split_tight(polyline, joins, inflated, drone, settings)
     lat, lon = georef.cell_to_geodetic(polyline)
     # A boundary fence is an obstacle for the vehicle's centre: corners near the map edge
     # must not be cut across it.
@@ -244,11 +287,22 @@ def build_mission(
     slack = corner_slack_m(inflated, polyline, drone.radius_m, fence_box)
     notes: list[str] = []
 
+    flown = _flown_plan(polyline, joins, inflated, drone, settings, fence_box)
+    if flown is None and settings.envelope == "auto":
+        notes.append(
+            f"WARNING no tracking envelope is measured for {settings.firmware} "
+            "(missions/envelopes): the clearance shown is for the drawn route only; the "
+            "flown track may come closer (ArduCopter was seen cutting corners by 0.1-0.3 m at "
+            "3 m/s and 1.2-1.8 m at 10 m/s): fly slowly and keep a wider margin"
+        )
     actions: list[Action] = [
         Takeoff(
             lat_deg=float(lat[0]), lon_deg=float(lon[0]), alt_m=settings.effective_takeoff_alt_m
         ),
-        ChangeSpeed(speed_m_s=settings.cruise_speed_m_s),
+        ChangeSpeed(
+            speed_m_s=settings.cruise_speed_m_s if flown is None
+            else float(flown.segment_speed_m_s[0])
+        ),
     ]
     first_waypoint_seq = len(actions)
     # Whole centimetres, rounded down: readable in a GCS and never above the slack.
@@ -257,8 +311,12 @@ def build_mission(
         settings.min_acceptance_radius_m,
         settings.max_acceptance_radius_m,
     )
+    if flown is not None:
+        radii = flown.acceptance_radius_m
     for index in range(1, len(polyline)):
         hold = settings.hold_s if index in joins else 0.0
+        if flown is not None and flown.hold[index] and index < len(polyline) - 1:
+            hold = max(hold, flown.hold_s)
         actions.append(
             Waypoint(
                 lat_deg=float(lat[index]),
@@ -268,6 +326,11 @@ def build_mission(
                 hold_s=hold,
             )
         )
+        if flown is not None and index < len(polyline) - 1:
+            speed = float(flown.segment_speed_m_s[index])
+            if speed != float(flown.segment_speed_m_s[index - 1]):
+                # Slow down before a tight place, speed up again after it.
+                actions.append(ChangeSpeed(speed_m_s=speed))
     goal_lat, goal_lon = float(lat[-1]), float(lon[-1])
     if settings.end_action == "land":
         actions.append(Land(lat_deg=goal_lat, lon_deg=goal_lon))
@@ -299,9 +362,12 @@ def build_mission(
 
     # Notes name items as the vehicle will number them (ArduPilot: home at seq 0).
     seq_shift = profile_of(settings.firmware).first_real_seq
-    notes += _radius_notes(slack, radii, settings, first_waypoint_seq + seq_shift)
+    if flown is None:
+        notes += _radius_notes(slack, radii, settings, first_waypoint_seq + seq_shift)
+    else:
+        notes += _flown_notes(flown, polyline, drone)
     if profile_of(settings.firmware).home_row:  # ArduPilot
-        notes += _ardupilot_notes(slack, settings)
+        notes += _ardupilot_notes(slack, settings, flown)
     fence: tuple = ()
     if settings.fence != "none":
         geofence = build_geofence(
@@ -332,7 +398,76 @@ def build_mission(
         hover_speed_m_s=settings.cruise_speed_m_s,
         notes=tuple(notes),
     )
-    return mission.for_firmware(settings.firmware)
+    return mission.for_firmware(settings.firmware), flown
+
+
+def _split_tight(polyline, joins, inflated, drone, settings):
+    """Approach / exit waypoints around tight places on straight segments (`missions.flown`)."""
+    envelope = load_envelope(settings.firmware)
+    grid = inflated.grid
+    fence = settings.fence != "none"
+
+    def slack(points):
+        value = point_clearance_m(inflated, points) - drone.radius_m
+        if fence:
+            x, y = points[:, 0], points[:, 1]
+            edge = np.minimum(np.minimum(x + 0.5, grid.width - 0.5 - x),
+                              np.minimum(y + 0.5, grid.height - 0.5 - y))  # fmt: skip
+            value = np.minimum(value, edge * grid.resolution_m)
+        return value
+
+    new, origin = split_tight_segments(
+        polyline, slack, resolution_m=grid.resolution_m,
+        cruise_speed_m_s=settings.cruise_speed_m_s, envelope=envelope,
+    )  # fmt: skip
+    where = {int(o): i for i, o in enumerate(origin) if o >= 0}
+    return new, [where[j] for j in joins]
+
+
+def _flown_plan(polyline, joins, inflated, drone, settings, fence_box) -> FlownPlan | None:
+    """Speeds, radii and stops under the firmware's envelope; None without one."""
+    if settings.envelope == "none" or envelope_path(settings.firmware) is None:
+        return None
+    envelope = load_envelope(settings.firmware)
+    res = inflated.grid.resolution_m
+    clear = np.array(
+        [segment_clearance_m(inflated, polyline[j], polyline[j + 1])
+         for j in range(len(polyline) - 1)],
+        dtype=np.float64,
+    )  # fmt: skip
+    fence_m = None
+    if fence_box is not None:
+        # The centre stays inside the map rectangle (the inclusion fence): linear along a
+        # segment, so its ends bound it.
+        width, height = fence_box
+        x, y = polyline[:, 0], polyline[:, 1]
+        edge = np.minimum(np.minimum(x + 0.5, width - 0.5 - x),
+                          np.minimum(y + 0.5, height - 0.5 - y)) * res  # fmt: skip
+        fence_m = np.minimum(edge[:-1], edge[1:])
+    stops = np.zeros(len(polyline), dtype=bool)
+    if settings.hold_s > 0:
+        stops[list(joins)] = True
+    return plan_flown(
+        polyline, clear, resolution_m=res, radius_m=drone.radius_m,
+        cruise_speed_m_s=settings.cruise_speed_m_s, envelope=envelope,
+        single_radius=settings.firmware == "ardupilot", stops=stops, segment_fence_m=fence_m,
+    )  # fmt: skip
+
+
+def _flown_notes(flown: FlownPlan, polyline, drone) -> list[str]:
+    speeds = sorted({float(s) for s in flown.segment_speed_m_s})
+    stops = int(np.count_nonzero(flown.hold[1:-1]))
+    x, y = flown.worst_at_xy
+    return [
+        f"flown under the tracking envelope of {flown.envelope_version}: leg speeds "
+        + "/".join(f"{s:g}" for s in speeds) + " m/s (DO_CHANGE_SPEED before a tight place, "
+        f"back up after it), {stops} stop(s) of {flown.hold_s:g} s at tight corners, "
+        "acceptance radii "
+        + "/".join(f"{r:g}" for r in sorted({float(r) for r in flown.acceptance_radius_m[1:]}))
+        + " m",
+        f"worst-case flown clearance under the envelope {flown.worst_clearance_m:.3f} m at "
+        f"cell ({x:g}, {y:g}) (drone radius {drone.radius_m:g} m)",
+    ]
 
 
 def _radius_notes(slack, radii, settings, first_seq) -> list[str]:
@@ -365,10 +500,17 @@ def _radius_notes(slack, radii, settings, first_seq) -> list[str]:
     return notes
 
 
-def _ardupilot_notes(slack, settings) -> list[str]:
+def _ardupilot_notes(slack, settings, flown=None) -> list[str]:
     notes = []
     corners = slack[1:]
-    if len(corners):
+    speed_cm = round(settings.cruise_speed_m_s * 100)
+    if flown is not None:
+        notes.append(
+            f"ArduCopter parameters this mission assumes: WPNAV_RADIUS "
+            f"{round(float(flown.acceptance_radius_m[-1]) * 100)} cm, WPNAV_SPEED {speed_cm} "
+            "cm/s (the envelope was measured with them)"
+        )
+    if len(corners) and flown is None:
         # ArduCopter ignores NAV_WAYPOINT p2: one radius, WPNAV_RADIUS (cm), for all corners.
         safe_cm = max(math.floor(float(corners.min()) * 100.0), 0)
         notes.append(
@@ -382,6 +524,11 @@ def _ardupilot_notes(slack, settings) -> list[str]:
                 f"{_ARDUCOPTER_MIN_WPNAV_RADIUS_CM} cm, more than this route's safe "
                 f"{safe_cm} cm: widen the safety margin or fly it with PX4"
             )
+    if flown is None:
+        notes.append(
+            f"ArduCopter parameters this mission assumes: WPNAV_SPEED {speed_cm} cm/s (the "
+            "DO_CHANGE_SPEED value) and the WPNAV_RADIUS above"
+        )
     if settings.hold_s and not float(settings.hold_s).is_integer():
         notes.append(
             f"ArduCopter holds whole seconds only: hold {settings.hold_s:g} s is flown as "

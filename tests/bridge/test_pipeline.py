@@ -68,7 +68,8 @@ def test_flags_override_a_scenario(tmp_path: Path):
 
 def test_plan_without_an_output_directory_writes_nothing(tmp_path: Path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    result = plan_scenario(load_scenario(resolve_scenario("paper_figure5")), None)
+    result = plan_scenario(load_scenario(resolve_scenario("paper_figure5")), None,
+                           flight_envelope="none")
     assert result.files == {} and list(tmp_path.iterdir()) == []
     assert result.mission.items and result.as_dict()["files"] == {}
 

@@ -54,7 +54,7 @@ def test_flags_and_other_values_are_left_alone():
 def test_plan_places_the_map_south_of_the_equator_and_west_of_greenwich(tmp_path, capsys):
     code = main([
         "plan", "warehouse", "--origin", "-35.36,-149.16,584", "--rotation", "-30",
-        "--out", str(tmp_path), "--no-figure", "--json",
+        "--out", str(tmp_path), "--no-figure", "--json", "--flight-envelope", "none",
     ])
     out, err = capsys.readouterr()
     assert code == 0, err

@@ -89,7 +89,7 @@ def _free_udp_port() -> int:
 def _plan_argv(map_file: Path, out: Path, *extra: str) -> list[str]:
     return ["plan", "--map", str(map_file), "--start", "0,0", "--goal", "9,5",
             "--drone-radius", "0.3", "--safety-margin", "0.2", "--origin", "47.4,8.5",
-            "--out", str(out), *extra]
+            "--out", str(out), "--flight-envelope", "none", *extra]
 
 
 def test_importing_the_cli_loads_none_of_the_heavy_packages():

@@ -58,9 +58,16 @@ def test_envelope_covers_every_recorded_turn_track(committed):
     assert envelope.firmware_version == committed["firmware_version"]
     assert envelope.params["MPC_ACC_HOR"] == committed["holds_for_params"]["MPC_ACC_HOR"]
     docs = [json.loads(p.read_text()) for p in sorted(TRACKS.glob("px4_turns_*.json"))]
+    # A (speed, radius) pair with a corner PX4 missed (and came back to) is not used.
+    missed = {(e["speed_m_s"], e["acceptance_radius_m"]) for e in committed["corners"]
+              if e["missed"]}  # fmt: skip
+    docs = [d for d in docs if (d["speed_m_s"], d["acceptance_radius_m"]) not in missed]
     assert envelope.speeds_m_s == tuple(sorted({d["speed_m_s"] for d in docs}))
     assert envelope.radii_m == tuple(sorted({d["acceptance_radius_m"] for d in docs}))
     assert envelope.turns_deg == (30.0, 60.0, 90.0, 135.0)
+    for speed, radius in missed:
+        # Not answered by its own flights (a faster usable measurement may answer it).
+        assert all((speed, turn, radius) not in envelope._table for turn in envelope.turns_deg)
     for doc in docs:
         for turn in envelope.turns_deg:
             # Every recorded corner is answered, by its own measurement.
@@ -112,14 +119,24 @@ def test_corner_deviations_match_shapely_on_the_recorded_tracks(committed):
 
 def test_lookup_is_the_measurement_on_the_grid_and_never_below_it_between(committed):
     envelope = load_envelope("px4")
+    missed = {(e["speed_m_s"], e["acceptance_radius_m"]) for e in committed["corners"]
+              if e["missed"]}  # fmt: skip
     for entry in committed["corners"]:
+        if (entry["speed_m_s"], entry["acceptance_radius_m"]) in missed:
+            continue
         got = envelope.corner(
             speed_m_s=entry["speed_m_s"],
             turn_deg=entry["turn_deg"],
             acceptance_radius_m=entry["acceptance_radius_m"],
         )
-        assert got.outside_m == entry["outside_m"]
-        assert got.inside_m == entry["inside_m"]
+        same = [e for e in committed["corners"]
+                if (e["speed_m_s"], round(e["turn_deg"]), e["acceptance_radius_m"])
+                == (entry["speed_m_s"], round(entry["turn_deg"]), entry["acceptance_radius_m"])]
+        # The worst of the flights of this corner (repeated flights keep the worst).
+        worst = max(same, key=lambda e: max(e["outside_m"], e["inside_m"],
+                                            e["max_offset_next_leg_m"]))  # fmt: skip
+        assert got.outside_m == worst["outside_m"]
+        assert got.inside_m == worst["inside_m"]
     between = envelope.corner(speed_m_s=7.0, turn_deg=75.0, acceptance_radius_m=1.5)
     for radius in (1.0, 2.0):
         # 7 m/s and 75 degrees are answered by the measurements at 10 m/s and 90 degrees.
@@ -146,3 +163,62 @@ def test_lookup_refuses_beyond_the_measurements(corner, words):
 def test_no_envelope_for_an_unmeasured_firmware():
     with pytest.raises(MissionValueError, match="ardupilot"):
         load_envelope("ardupilot")
+
+
+def test_straight_cross_track_matches_shapely_on_the_first_legs(committed):
+    bench = _bench()
+    by_speed: dict[float, float] = {}
+    for row in committed["straight_legs"]:
+        doc = json.loads((TRACKS / row["track"]).read_text())
+        _, east, north = bench.track_enu(doc)
+        points = np.asarray(doc["corners_enu_m"], dtype=float)
+        rows = "hold_corners" if doc.get("hold_s") else "corners"
+        first = min(e["samples"][0] for e in committed[rows] if e["track"] == row["track"])
+        leg = LineString([points[0], points[1]])
+        # Distance to the leg's infinite line, as PX4's cross-track error: extend the leg.
+        d = (points[1] - points[0]) / np.linalg.norm(points[1] - points[0])
+        line = LineString([points[0] - 100 * d, points[1] + 100 * d])
+        worst = max(line.distance(Point(e, n)) for e, n in zip(east[: first + 1],
+                                                                north[: first + 1], strict=True))
+        assert row["cross_track_m"] == pytest.approx(worst, abs=2e-3), row["track"]
+        assert leg.length > 10
+        by_speed[row["speed_m_s"]] = max(by_speed.get(row["speed_m_s"], 0.0), worst)
+    envelope = load_envelope("px4")
+    for speed, worst in by_speed.items():
+        assert envelope.straight_m(speed_m_s=speed) == pytest.approx(worst, abs=2e-3)
+        # A collinear waypoint is answered by straight flight.
+        assert envelope.corner(speed_m_s=speed, turn_deg=0.0, acceptance_radius_m=1.0).worst_m == (
+            envelope.straight_m(speed_m_s=speed)
+        )
+
+
+def test_hold_corners_are_looked_up_apart_from_flying_through(committed):
+    envelope = load_envelope("px4")
+    assert committed["hold_corners"], "no hold tracks recorded"
+    assert envelope.hold_s == 1.0
+    missed = {(e["speed_m_s"], e["acceptance_radius_m"]) for e in committed["hold_corners"]
+              if e["missed"]}  # fmt: skip
+    for entry in committed["hold_corners"]:
+        if (entry["speed_m_s"], entry["acceptance_radius_m"]) in missed:
+            continue
+        got = envelope.corner(speed_m_s=entry["speed_m_s"], turn_deg=entry["turn_deg"],
+                              acceptance_radius_m=entry["acceptance_radius_m"], hold=True)
+        assert got.worst_m >= max(entry["outside_m"], entry["inside_m"],
+                                  entry["max_offset_next_leg_m"])  # fmt: skip
+        # Flying through the same corner is a different measurement.
+        assert envelope.hold_speeds_m_s
+
+
+def test_the_acceptance_radius_floor_excludes_every_radius_that_was_missed(committed):
+    floor = committed["acceptance_radius_floor"]
+    assert 0.1 in floor["circled_radii_m"]  # 0.1 m made PX4 circle the waypoint
+    usable = {tuple(pair) for pair in floor["usable"]}
+    for entry in committed["corners"]:
+        nominal = entry["leg_at_speed_s"] + entry["speed_m_s"] / 3.0
+        missed = entry["leg_s"] is None or entry["leg_s"] > 2 * nominal
+        assert entry["missed"] == missed
+        if missed:
+            assert (entry["speed_m_s"], entry["acceptance_radius_m"]) not in usable
+    assert floor["min_acceptance_radius_m"] == min(r for _, r in usable)
+    assert not set(floor["circled_radii_m"]) & {r for _, r in usable}
+    assert load_envelope("px4").min_acceptance_radius_m == floor["min_acceptance_radius_m"]

@@ -41,7 +41,7 @@ def plan_cli(capsys, site: Path, out: Path, start, goal, *extra: str, altitude: 
     argv = ["plan", "--map", str(site), "--resolution", "1",
             "--start-latlon", f"{start[0]},{start[1]}", "--goal-latlon", f"{goal[0]},{goal[1]}",
             "--drone-radius", "1", "--safety-margin", "1", "--altitude", str(altitude),
-            "--out", str(out), "--json", *extra]  # fmt: skip
+            "--out", str(out), "--json", "--flight-envelope", "none", *extra]  # fmt: skip
     code = main(argv)
     out_text, err = capsys.readouterr()
     return code, (json.loads(out_text) if code == 0 else None), err
@@ -58,7 +58,8 @@ def city_plan(tmp_path_factory):
     code = main(["plan", "--map", str(CITY), "--resolution", "1",
                  "--start-latlon", f"{CITY_START[0]},{CITY_START[1]}",
                  "--goal-latlon", f"{CITY_GOAL[0]},{CITY_GOAL[1]}", "--drone-radius", "1",
-                 "--safety-margin", "1", "--altitude", "30", "--out", str(out), "--json"])
+                 "--safety-margin", "1", "--altitude", "30", "--out", str(out), "--json",
+                 "--flight-envelope", "none"])
     assert code == 0
     return out
 
@@ -193,7 +194,7 @@ def test_python_api_plans_a_site_from_a_scenario_built_in_code():
     scenario = Scenario(name="api", map_path=CITY_KML, start_latlon=CITY_START,
                         goals_latlon=(CITY_GOAL,), resolution_m=1.0,
                         drone=DroneSettings(radius_m=1.0, safety_margin_m=1.0, altitude_m=30.0))
-    result = plan_scenario(scenario, None)
+    result = plan_scenario(scenario, None, flight_envelope="none")
     assert result.site is not None and result.scenario.start == result.site.start_cell
     assert len(result.site.site.no_fly_zones) == 1
     lat, lon = result.georef.cell_to_geodetic([result.path.waypoints[0]])
@@ -212,7 +213,7 @@ def test_lat_lon_endpoints_on_a_grid_map_are_placed_by_its_georef(tmp_path):
                         drone=DroneSettings(radius_m=0.2))
     scenario = replace(scenario, georef=replace(scenario.georef, origin_lat_deg=ORIGIN[0],
                                                 origin_lon_deg=ORIGIN[1]))
-    result = plan_scenario(scenario, None)
+    result = plan_scenario(scenario, None, flight_envelope="none")
     assert result.scenario.start == (2, 5) and result.scenario.goals == ((9, 1),)
 
 
@@ -222,7 +223,7 @@ def test_lat_lon_endpoints_on_a_grid_map_are_placed_by_its_georef(tmp_path):
 @pytest.mark.parametrize("profile", ["px4", "ardupilot"])
 def test_no_fly_exclusion_fence_uploads_and_reads_back_in_both_profiles(profile):
     scenario = replace(load_scenario(resolve_scenario("city_site")), firmware=profile)
-    mission = plan_scenario(scenario, None).mission
+    mission = plan_scenario(scenario, None, flight_envelope="none").mission
     exclusion = int(Command.NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
     vertices = sum(1 for i in mission.fence if i.command == exclusion)
     assert vertices >= 8  # the octagon, its corners bevelled when grown
@@ -241,7 +242,8 @@ def test_no_fly_exclusion_fence_uploads_and_reads_back_in_both_profiles(profile)
 
 
 def test_demo_of_the_bundled_site_flies_it_end_to_end(capsys, tmp_path):
-    code = main(["demo", "city_site", "--out", str(tmp_path), "--speedup", "50", "--json"])
+    code = main(["demo", "city_site", "--out", str(tmp_path), "--speedup", "50", "--json",
+                 "--flight-envelope", "none"])
     out, err = capsys.readouterr()
     assert code == 0, err
     report = json.loads(out)
