@@ -255,7 +255,12 @@ def _turn_entries(pattern: str, straight: list[dict]):
             nominal = corner["leg_at_speed_s"] + doc["speed_m_s"] / accel
             if doc.get("hold_s"):  # it stops at the previous corner, holds, speeds up again
                 nominal += doc["hold_s"] + doc["speed_m_s"] / accel
-            corner["missed"] = corner["leg_s"] is None or corner["leg_s"] > 2 * nominal
+            if corner["leg_s"] is None:
+                # PX4 reports every waypoint reached: none means it never got there.
+                # ArduCopter does not report them all (README of tests/data/tracks).
+                corner["missed"] = doc["firmware"] == "px4"
+            else:
+                corner["missed"] = corner["leg_s"] > 2 * nominal
             entries.append(
                 {"speed_m_s": doc["speed_m_s"], "acceptance_radius_m": doc["acceptance_radius_m"],
                  **corner, **({"hold_s": doc["hold_s"]} if doc.get("hold_s") else {}),

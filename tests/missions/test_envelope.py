@@ -161,8 +161,10 @@ def test_lookup_refuses_beyond_the_measurements(corner, words):
 
 
 def test_no_envelope_for_an_unmeasured_firmware():
-    with pytest.raises(MissionValueError, match="ardupilot"):
-        load_envelope("ardupilot")
+    with pytest.raises(MissionValueError, match="'inav'"):
+        load_envelope("inav")
+    # The ArduCopter envelope recorded with the same bench is found by its file name.
+    assert load_envelope("ardupilot").firmware_version.startswith("ArduCopter 4.7.0")
 
 
 def test_straight_cross_track_matches_shapely_on_the_first_legs(committed):

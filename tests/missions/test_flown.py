@@ -226,17 +226,18 @@ def test_wall_door_r074_is_refused_with_exit_3_naming_the_leg(capsys, tmp_path):
     assert not list(tmp_path.iterdir())  # nothing written for a refused plan
 
 
-def test_ardupilot_without_an_envelope_says_the_flown_track_is_not_guaranteed():
+def test_ardupilot_is_built_under_the_arducopter_envelope_with_one_wpnav_radius():
     grid = door(5)
     drone = DroneSpec(radius_m=0.55, safety_margin_m=MARGIN)
     inflated = inflate(grid, drone, "local", "open")
     path = plan_path(inflated, (8, 4), (52, 20))
     georef = GeoReference.for_grid(grid, origin_lat_deg=47.39, origin_lon_deg=8.54)
-    mission, flown = build_mission_flown(
-        path, inflated, georef, drone,
-        FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, firmware="ardupilot",
-                       envelope="auto"),
-    )  # fmt: skip
-    assert flown is None
-    assert any(n.startswith("WARNING no tracking envelope") for n in mission.notes)
-    assert any("WPNAV_SPEED 300 cm/s" in n for n in mission.notes)
+    settings = FlightSettings(cruise_alt_m=10, cruise_speed_m_s=3, firmware="ardupilot",
+                              envelope="auto")  # fmt: skip
+    mission, flown = build_mission_flown(path, inflated, georef, drone, settings)
+    assert flown is not None and flown.envelope_version.startswith("ArduCopter")
+    # ArduCopter has one acceptance radius for every waypoint (WPNAV_RADIUS).
+    assert len({float(r) for r in flown.acceptance_radius_m[1:]}) == 1
+    cm = round(float(flown.acceptance_radius_m[-1]) * 100)
+    assert any(f"WPNAV_RADIUS {cm} cm, WPNAV_SPEED 300 cm/s" in n for n in mission.notes)
+    assert flown.worst_clearance_m >= drone.radius_m
