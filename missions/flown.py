@@ -212,10 +212,12 @@ def plan_flown(
     turns = turn_angles_deg(p)
     speeds = [s for s in envelope.speeds_m_s if s <= cruise_speed_m_s + 1e-9]
     if not speeds:
-        raise MissionValueError(
+        raise FlownClearanceError(
             f"cruise speed {cruise_speed_m_s:g} m/s is below the slowest speed measured for "
-            f"{envelope.firmware_version} ({envelope.speeds_m_s[0]:g} m/s)"
-        )
+            f"{envelope.firmware_version} ({envelope.speeds_m_s[0]:g} m/s): no flown clearance "
+            "is known",
+            where="cruise speed", shortfall_m=math.inf,
+        )  # fmt: skip
     floor = envelope.min_acceptance_radius_m or 0.0
     radii = [r for r in envelope.radii_m if r >= floor - 1e-9]
     if not radii:

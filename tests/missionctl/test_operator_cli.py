@@ -75,7 +75,7 @@ def room(tmp_path: Path) -> Path:
 def run(capsys, *argv) -> tuple[int, str, str]:
     # These tests are about the command line's mechanics on small maps; missions flown under
     # the measured tracking envelope (the default) are tested in tests/missions/test_flown.py.
-    if argv and argv[0] in ("plan", "demo") and "--help" not in argv:
+    if argv and argv[0] in ("plan", "demo", "upload") and "--help" not in argv:
         argv = (*argv, "--flight-envelope", "none")
     code = main(list(argv))
     out, err = capsys.readouterr()
