@@ -450,7 +450,8 @@ def _flown_plan(polyline, joins, inflated, drone, settings, fence_box) -> FlownP
     return plan_flown(
         polyline, clear, resolution_m=res, radius_m=drone.radius_m,
         cruise_speed_m_s=settings.cruise_speed_m_s, envelope=envelope,
-        single_radius=settings.firmware == "ardupilot", stops=stops, segment_fence_m=fence_m,
+        single_radius=not profile_of(settings.firmware).item_acceptance_radius, stops=stops,
+        segment_fence_m=fence_m,
     )  # fmt: skip
 
 
