@@ -60,6 +60,10 @@ def leftovers(directory: Path) -> list[str]:
 
 
 def run(capsys, *argv) -> tuple[int, str, str]:
+    # These check how files are written, not the flight envelope (tests/missions/test_flown.py):
+    # `plan` flies the drawn route here, as a firmware without a measured envelope would.
+    if argv and argv[0] == "plan":
+        argv = (*argv, "--flight-envelope", "none")
     code = main([str(a) for a in argv])
     out, err = capsys.readouterr()
     return code, out, err

@@ -691,7 +691,7 @@ def _plan_argv(city_map, out: Path) -> list[str]:
     return ["plan", "--map", str(path), "--resolution", "1", "--drone-radius", "0.3",
             "--safety-margin", "0.5", "--start", f"{start[0]},{start[1]}",
             "--goal", f"{goal[0]},{goal[1]}", "--origin", "47.397742,8.545594",
-            "--no-figure", "--out", str(out)]
+            "--no-figure", "--flight-envelope", "none", "--out", str(out)]
 
 
 def _percentages(lines: list[str], words: str) -> list[int]:
