@@ -522,7 +522,10 @@ def _start(index, state, heap, count, start, h) -> None:
     state[0].parent = -1
     state[0].arrived = NO_DIRECTION
     count[USED] = 1
-    count[SIZE] = heap_push(heap, state, 0, 0, h, 0.0)
+    # Slot 0 at size 0 (`count` is all zeros) and g 0, read from the arrays rather than
+    # typed as constants: numba would compile a second heap_push / _sift_up specialised on
+    # the literal 0s.
+    count[SIZE] = heap_push(heap, state, count[SIZE], count[USED] - 1, h, state[0].g)
 
 
 _NO_CELLS = np.empty((0, 2), np.int64)

@@ -313,14 +313,18 @@ def best_of_both_directions(blocked, centre, wall, field, pts, q, cand, stride, 
     n = pts.shape[0]
     dp_cand = np.unique(np.concatenate((cand, np.arange(0, n, stride))))
     memo = Dict.empty(key_type=types.int64, value_type=types.boolean)
+    # `flip` goes in as a run-time bool (n >= 2 here), not the constants False / True: numba
+    # specialises a callee on each literal bool it is called with, which compiled
+    # `_one_direction` and the three passes under it twice (~5 s of a cold start).
+    forward = n < 0
     fwd = _one_direction(blocked, centre, wall, field, pts, q, cand, dp_cand, lookahead,
-                         window, checks, passes, memo, False)
+                         window, checks, passes, memo, forward)
     rpts = pts[::-1].copy()
     rq = q[::-1].copy()
     rcand = (n - 1 - cand)[::-1].copy()
     rdp_cand = (n - 1 - dp_cand)[::-1].copy()
     bwd = _one_direction(blocked, centre, wall, field, rpts, rq, rcand, rdp_cand, lookahead,
-                         window, checks, passes, memo, True)
+                         window, checks, passes, memo, not forward)
     bwd = (n - 1 - bwd)[::-1].copy()
     if _length(pts, bwd) < _length(pts, fwd) - 1e-9:
         return bwd
@@ -419,7 +423,9 @@ def candidates(pts, jumps):
     m = jumps.shape[0]
     if m > 0:
         # Stable two-pass sort: by y, ties by x, ties by path index (the first visit first).
-        order = np.argsort(pts[:, 0], kind="mergesort")
+        # (The column copied to a contiguous array: both sorts then share one compiled
+        # mergesort instead of a second one for a strided view, ~1 s of a cold start.)
+        order = np.argsort(pts[:, 0].copy(), kind="mergesort")
         order = order[np.argsort(pts[order, 1], kind="mergesort")]
         for j in range(m):
             jx = jumps[j, 0]
