@@ -42,6 +42,26 @@ def _range_min(q, i, j):
     return m
 
 
+@njit(cache=True)
+def _unique(a):
+    """``np.unique`` of an int64 array (values below 2**53), through the float64 mergesort
+    the kernels compile anyway: numba's ``np.unique`` would compile its own quicksort (~1.5 s
+    of a cold start)."""
+    n = a.shape[0]
+    if n == 0:
+        return a.copy()
+    order = np.argsort(a.astype(np.float64), kind="mergesort")
+    out = np.empty(n, dtype=np.int64)
+    out[0] = a[order[0]]
+    k = 1
+    for t in range(1, n):
+        v = a[order[t]]
+        if v != out[k - 1]:
+            out[k] = v
+            k += 1
+    return out[:k].copy()
+
+
 @njit(cache=True, inline="always")
 def _visible(blocked, centre, wall, field, pts, q, i, j, memo, flip):
     """Whether the chord pts[i] -> pts[j] (i < j) keeps its targets (`leg_clears`).
@@ -211,7 +231,7 @@ def window_dp(blocked, centre, wall, field, pts, q, cand, greedy, window, memo, 
     `window` candidates, plus the (already checked) legs of the greedy solution, so the
     result is never longer than `greedy`. Returns path indices of the waypoints."""
     # Candidates: the turning / jump points and the greedy waypoints, in path order.
-    allc = np.unique(np.concatenate((cand, greedy)))
+    allc = _unique(np.concatenate((cand, greedy)))
     m = allc.shape[0]
     pos = np.full(pts.shape[0], -1, dtype=np.int64)
     for k in range(m):
@@ -294,7 +314,7 @@ def _length(pts, idx):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _one_direction(blocked, centre, wall, field, pts, q, cand, dp_cand, lookahead, window,
                    checks, passes, memo, flip):
     idx = greedy_shortcuts(blocked, centre, wall, field, pts, q, cand, lookahead, memo, flip)
@@ -303,7 +323,7 @@ def _one_direction(blocked, centre, wall, field, pts, q, cand, dp_cand, lookahea
     return merge_collinear(pts, idx)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def best_of_both_directions(blocked, centre, wall, field, pts, q, cand, stride, lookahead,
                             window, checks, passes):
     """Greedy string pulling, a windowed dynamic programme over candidate points, one pull
@@ -311,7 +331,7 @@ def best_of_both_directions(blocked, centre, wall, field, pts, q, cand, stride, 
     and keep the shorter (ties: the forward one). The programme also tries every `stride`-th
     point (the optimum often turns mid-run)."""
     n = pts.shape[0]
-    dp_cand = np.unique(np.concatenate((cand, np.arange(0, n, stride))))
+    dp_cand = _unique(np.concatenate((cand, np.arange(0, n, stride))))
     memo = Dict.empty(key_type=types.int64, value_type=types.boolean)
     # `flip` goes in as a run-time bool (n >= 2 here), not the constants False / True: numba
     # specialises a callee on each literal bool it is called with, which compiled
@@ -331,7 +351,7 @@ def best_of_both_directions(blocked, centre, wall, field, pts, q, cand, stride, 
     return fwd
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reduce_and_audit(blocked, centre, wall, field, pts, q, cand, radius, floor, stride,
                      lookahead, window, checks, passes):
     """The whole reduction in one call: audit the grid steps (`audit_steps`), reduce
@@ -475,7 +495,7 @@ def reduce_points(blocked, centre, wall, required, chord_req, res, pts, q_given,
     keys = np.empty(own_cells.shape[0], dtype=np.int64)
     for i in range(own_cells.shape[0]):
         keys[i] = own_cells[i, 1] * width + own_cells[i, 0]
-    own = np.unique(keys)
+    own = _unique(keys)
     field = (chord_req, 1.0 / res, floor, own)
     out = reduce_and_audit(blocked, centre, wall, field, pts, q, cand,
                            0.0 if none_mode else radius, floor, stride, lookahead, window,
