@@ -339,6 +339,10 @@ def best_of_both_directions(blocked, centre, wall, field, pts, q, cand, stride, 
     forward = n < 0
     fwd = _one_direction(blocked, centre, wall, field, pts, q, cand, dp_cand, lookahead,
                          window, checks, passes, memo, forward)
+    # A forward result as short as the straight line between the ends cannot be beaten (and
+    # ties keep the forward one): skip the backward pass, the same answer.
+    if _length(pts, fwd) <= math.hypot(pts[n - 1, 0] - pts[0, 0], pts[n - 1, 1] - pts[0, 1]):
+        return fwd
     rpts = pts[::-1].copy()
     rq = q[::-1].copy()
     rcand = (n - 1 - cand)[::-1].copy()
