@@ -56,7 +56,9 @@ def heap_push(heap: np.ndarray, state: np.ndarray, size: int, node: int, f: floa
 @njit(cache=True)
 def heap_decrease(heap: np.ndarray, state: np.ndarray, node: int, f: float, g: float) -> None:
     """Lower the key of `node`, which is in the heap, to ``(f, g)``."""
-    _sift_up(heap, state, state[node].pos, node, f, g)
+    # Slot and node as int64, the types heap_push passes: the int32 node a search's index
+    # array holds would compile a second _sift_up.
+    _sift_up(heap, state, np.int64(state[node].pos), np.int64(node), f, g)
 
 
 @njit(cache=True)
