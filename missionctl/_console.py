@@ -11,7 +11,7 @@ object), so ``missionctl plan ... --json | jq`` always gets JSON.
 - `ForeignOutput`: stdout while library code runs; pymavlink prints its own messages there
   ("EOF on TCP socket"). They go to stderr with ``-v``, are dropped otherwise, and are
   bounded either way.
-- `compile_notice`: one line when numba compiles on first use (else 20-30 s of silence).
+- `compile_notice`: one line when numba compiles on first use (else up to a minute of silence).
 """
 
 from __future__ import annotations
@@ -339,7 +339,7 @@ class StageProgress:
 def compile_notice(console: Console) -> Iterator[object]:
     """Say once, on stderr, when numba starts compiling (a fresh install's first run).
 
-    The planner's kernels are ``@njit(cache=True)``: the first run compiles them, 20-30 s
+    The planner's kernels are ``@njit(cache=True)``: the first run compiles them, 35-55 s on 2 cores
     with nothing else to show; later runs load them from the on-disk cache, and numba then
     fires no ``numba:compile`` event, so nothing is printed.
     """
@@ -356,7 +356,7 @@ def compile_notice(console: Console) -> Iterator[object]:
             self.compiled += 1
             if self.compiled == 1:
                 console.notice("compiling the planner's numba kernels (first run after an "
-                               "install or update only: about 20-30 s)")
+                               "install or update only: up to a minute)")
 
         def on_end(self, ev) -> None:
             pass
