@@ -24,6 +24,9 @@ Missions
   and ``MPC_XY_CRUISE`` / ``WPNAV_SPEED``) and one acceptance radius (param2 of every
   waypoint; ArduCopter: ``WPNAV_RADIUS``); then land. PX4: speeds 2 / 3 / 5 / 10 m/s, radii
   0.3 / 1 / 2 m; ArduCopter: 3 / 5 / 10 m/s, WPNAV_RADIUS 0.5 / 1 / 2 m.
+- ``hold`` (``--only hold``): the turns mission and a 180-degree reversal, with a 1 s hold
+  time (waypoint delay) at every corner, speeds 1 / 2 m/s, acceptance radius 0.5 m (the
+  ``hold_corners`` of the envelope).
 - ``small_radius`` (PX4): one 90-degree corner with a 0.1 m acceptance radius (PX4 may circle it).
 - ``wall_door``: the issue's door map (tests/data/maps/wall_door.map, 0.5 m cells, start 5,5,
   goal 55,20), r 0.74 and 0.5, planned with our planner (`plan_scenario`) with the start cell on
@@ -91,6 +94,7 @@ TRACKS = REPO / "tests" / "data" / "tracks"
 HOME = (47.397742, 8.545594, 488.0)  # SITL home (PX4_HOME_LAT/LON/ALT, ArduCopter --home)
 ALT_M = 10.0
 TURNS_DEG = (30.0, 60.0, 90.0, 135.0)
+HOLD_S = 1.0  # ``hold`` jobs: the hold time (waypoint delay) at every corner
 # Read back after each mission and stored with the track: what the envelope holds for.
 RECORDED_PARAMS = {
     "px4": (
@@ -224,8 +228,9 @@ def turn_polyline(speed_m_s: float, turns_deg=TURNS_DEG) -> list[tuple[float, fl
     return [(round(e, 3), round(n, 3)) for e, n in points]
 
 
-def enu_mission(points, *, speed_m_s: float, radius_m: float) -> Mission:
-    """Takeoff at home, DO_CHANGE_SPEED, waypoints at `points` (east, north), land at the last."""
+def enu_mission(points, *, speed_m_s: float, radius_m: float, hold_s: float = 0.0) -> Mission:
+    """Takeoff at home, DO_CHANGE_SPEED, waypoints at `points` (east, north), land at the last;
+    `hold_s` at every corner (not the first or last waypoint)."""
     east = [p[0] for p in points]
     north = [p[1] for p in points]
     lat, lon = _home_georef().enu_to_geodetic(east, north)
@@ -233,10 +238,11 @@ def enu_mission(points, *, speed_m_s: float, radius_m: float) -> Mission:
         Takeoff(lat_deg=HOME[0], lon_deg=HOME[1], alt_m=ALT_M),
         ChangeSpeed(speed_m_s=speed_m_s),
     ]
-    for la, lo in zip(lat, lon, strict=True):
+    for index, (la, lo) in enumerate(zip(lat, lon, strict=True)):
+        corner = 0 < index < len(lat) - 1
         actions.append(
             Waypoint(lat_deg=float(la), lon_deg=float(lo), alt_m=ALT_M,
-                     acceptance_radius_m=radius_m)
+                     acceptance_radius_m=radius_m, hold_s=hold_s if corner else 0.0)
         )  # fmt: skip
     actions.append(Land(lat_deg=float(lat[-1]), lon_deg=float(lon[-1])))
     items = tuple(to_item(a, seq=i) for i, a in enumerate(actions))
@@ -353,6 +359,10 @@ def _jobs(args, firmware: str) -> list[tuple[str, float, float]]:
         for speed in speeds:
             for radius in radii:
                 jobs.append(("turns", speed, radius))
+    if args.only == "hold":  # a stop (hold time) at every corner of the turns mission
+        for speed in args.speeds or [1.0, 2.0]:
+            for radius in args.radii or [0.5]:
+                jobs.append(("hold", speed, radius))
     # ArduCopter ignores the item's acceptance radius (WPNAV_RADIUS governs): nothing to learn.
     if args.only in (None, "small_radius") and firmware == "px4":
         jobs.append(("small_radius", 3.0, 0.1))
@@ -409,6 +419,8 @@ def run(args) -> int:
 def _job_name(firmware: str, kind: str, a: float, b: float) -> str:
     if kind == "wall_door":
         return f"{firmware}_wall_door_r{a:g}_m{b:g}"
+    if kind == "hold":
+        return f"{firmware}_hold_v{a:g}_a{b:g}_h{HOLD_S:g}"
     return f"{firmware}_{kind}_v{a:g}_a{b:g}"
 
 
@@ -459,10 +471,12 @@ def _fly_job(
         set_params = ardupilot_params(result) if firmware == "ardupilot" else {}
     else:
         speed, radius = a, b
-        points = turn_polyline(speed) if kind == "turns" else turn_polyline(speed, (90.0,))
-        mission = enu_mission(points, speed_m_s=speed, radius_m=radius)
+        turns = {"small_radius": (90.0,), "hold": (*TURNS_DEG, 180.0)}.get(kind, TURNS_DEG)
+        points = turn_polyline(speed, turns)
+        hold_s = HOLD_S if kind == "hold" else 0.0
+        mission = enu_mission(points, speed_m_s=speed, radius_m=radius, hold_s=hold_s)
         meta = {"speed_m_s": speed, "acceptance_radius_m": radius, "corners_enu_m": points,
-                "turns_deg": list(TURNS_DEG if kind == "turns" else (90.0,))}  # fmt: skip
+                "turns_deg": list(turns), **({"hold_s": hold_s} if hold_s else {})}  # fmt: skip
         set_params = {"WPNAV_RADIUS": round(radius * 100)} if firmware == "ardupilot" else {}
     if firmware == "px4":
         set_params["MPC_XY_CRUISE"] = speed
@@ -555,7 +569,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--px4", help="PX4 SITL binary (default: $PX4_SITL)")
     parser.add_argument("--ardupilot", help="ArduCopter SITL binary (flies ArduCopter)")
-    parser.add_argument("--only", choices=("turns", "small_radius", "wall_door"))
+    parser.add_argument("--only", choices=("turns", "small_radius", "wall_door", "hold"))
     parser.add_argument("--speeds", type=float, nargs="+",
                         help="m/s (PX4: 2 3 5 10, ArduCopter: 3 5 10)")
     parser.add_argument("--radii", type=float, nargs="+",
