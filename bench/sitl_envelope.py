@@ -94,6 +94,11 @@ def corner_metrics(points: np.ndarray, east: np.ndarray, north: np.ndarray) -> l
         along_out = (pos - c) @ d_out
         start = cursor + int(np.argmax(along_in[cursor:] >= leg_in / 2))
         after = along_out[start:] >= leg_out / 2
+        if turn > 150.0:
+            # A reversal: the next leg runs back along this one, so its half-way point is
+            # passed on the way in too; count only samples after the closest approach.
+            nearest = int(np.argmin(np.hypot(*(pos[start:] - c).T)))
+            after[:nearest] = False
         if not after.any():
             raise ValueError(f"the track never got half-way along the leg after corner {i}")
         end = start + int(np.argmax(after))
