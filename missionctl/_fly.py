@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from mavlink_bridge.client import MissionClient
 from mavlink_bridge.errors import FlightCheckError
@@ -117,10 +117,14 @@ def fly_scenario(
     The vehicle must stand at the plan's home (the start cell): the route is checked from
     there. For ArduPilot, `ardupilot_params` are set unless `params` gives others.
     """
-    plan = plan_scenario(scenario, out_dir, figure=False, flight_envelope=flight_envelope)
     with open_link(connect, signing_key=signing_key, timeout_s=timeout_s) as link:
         client = MissionClient(link)
         firmware = client.firmware
+        # The mission is built for the vehicle that flies it, whatever the scenario names:
+        # each firmware has its own tracking envelope, acceptance radius rules and storage.
+        if profile_of(firmware) is not profile_of(scenario.firmware):
+            scenario = replace(scenario, firmware=profile_of(firmware).name)
+        plan = plan_scenario(scenario, out_dir, figure=False, flight_envelope=flight_envelope)
         upload = client.upload(plan.mission, progress=progress)
         sent = plan.mission.for_upload(firmware)
         chosen = dict(params) if params is not None else (
