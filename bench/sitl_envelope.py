@@ -14,6 +14,17 @@ radius is ``WPNAV_RADIUS``, which governs every corner whatever the item's param
   after the corner (+ = outside), and ``max_offset_next_leg_m`` the largest |offset| between a
   quarter and a half of the next leg (what is carried into it).
 
+Which flights measure the firmware (README "Tracking envelope on PX4 SITL"): PX4's SIH
+simulates in real time on the wall clock, so a SIH starved of CPU flies worse than the firmware
+does (its estimator and controllers run late against a physics that does not wait). A PX4
+track measures the firmware only when the machine's highest 1-minute load average during the
+flight (``load_avg_1m_max``, recorded by sitl_tracks.py) is known and below `LOAD_LIMIT`
+(2.5 on this 2-core machine); the others are kept in tests/data/tracks, listed in the
+envelope's ``excluded_tracks`` with the reason, and used for nothing. (The vehicle's own clock
+does not show it: GLOBAL_POSITION_INT's time_boot_ms stays regular at any load.) ArduCopter's
+SITL steps its physics with the firmware's scheduler on simulated time: load slows it down
+but does not change what it flies, so every ArduCopter track is used.
+
 Each corner is measured in a window from half-way along its incoming leg to half-way along its
 outgoing leg (legs are 12 m, or 4 s of flight when longer). Usage::
 
@@ -50,6 +61,24 @@ def envelope_path(firmware: str, version: str) -> Path:
     number = match.group(1) + (f"-{match.group(2)}" if match.group(2) else "")
     name = {"px4": "px4", "ardupilot": "arducopter"}[firmware]
     return ENVELOPES / f"{name}-{number}.json"
+
+
+# A PX4 (SIH) flight measures the firmware below this 1-minute load average (module doc).
+LOAD_LIMIT = 2.5
+
+
+def exclusion(doc: dict) -> str | None:
+    """Why a track does not measure the firmware (module doc), or None when it does."""
+    if doc["firmware"] != "px4":
+        return None
+    load = doc.get("load_avg_1m_max")
+    if load is None:
+        return "load not recorded (flown before sitl_tracks.py recorded it)"
+    if load >= LOAD_LIMIT:
+        return f"load {load:g} >= {LOAD_LIMIT:g} during the flight (SIH starved)"
+    return None
+
+
 _EARTH_M_PER_DEG = 6378137.0 * math.pi / 180.0
 
 
@@ -93,10 +122,14 @@ def corner_metrics(points: np.ndarray, east: np.ndarray, north: np.ndarray) -> l
         along_in = (pos - a) @ d_in
         along_out = (pos - c) @ d_out
         start = cursor + int(np.argmax(along_in[cursor:] >= leg_in / 2))
-        after = along_out[start:] >= leg_out / 2
+        # Half-way along the next leg, counted once the vehicle has come near the corner: at a
+        # reversal (180 degrees) the incoming leg is half-way along the outgoing one too.
+        near = np.hypot(*(pos[start:] - c).T) <= min(leg_in, leg_out) / 4
+        turned = start + (int(np.argmax(near)) if near.any() else 0)
+        after = along_out[turned:] >= leg_out / 2
         if not after.any():
             raise ValueError(f"the track never got half-way along the leg after corner {i}")
-        end = start + int(np.argmax(after))
+        end = turned + int(np.argmax(after))
         cursor = end
         window = pos[start : end + 1]
         rel = window - c
@@ -224,12 +257,16 @@ def _loopback_door_clearance(doc: dict) -> float:
     return trajectory_clearance(trajectory, grid, georef, edge="open").min_clearance_m
 
 
-def _turn_entries(pattern: str, straight: list[dict]):
+def _turn_entries(pattern: str, straight: list[dict], excluded: list[dict]):
     entries = []
     params: dict | None = None
     version: str | None = None
     for path in sorted(TRACKS.glob(pattern)):
         doc = json.loads(path.read_text())
+        reason = exclusion(doc)
+        if reason is not None:
+            excluded.append({"track": path.name, "reason": reason})
+            continue
         params = params or doc["params"]
         version = version or doc["firmware_version"]
         _, east, north = track_enu(doc)
@@ -293,7 +330,7 @@ def acceptance_floor(entries: list[dict], small: list[dict]) -> dict:
                 [e["speed_m_s"], e["turn_deg"], e["leg_s"], e["track"]]
             )
     measured = {e["acceptance_radius_m"] for e in entries} | {
-        s["acceptance_radius_m"] for s in small
+        s["acceptance_radius_m"] for s in small if s.get("measures_firmware", True)
     }
     # A radius is usable at a speed where none of its corners there was missed; the floor is
     # the smallest radius usable at some speed.
@@ -313,12 +350,15 @@ def acceptance_floor(entries: list[dict], small: list[dict]) -> dict:
 
 def build(firmware: str = "px4") -> dict:
     straight: list[dict] = []
-    entries, params, version = _turn_entries(f"{firmware}_turns_*.json", straight)
-    holds, _, _ = _turn_entries(f"{firmware}_hold_*.json", straight)
-    small = [
-        small_radius_metrics(json.loads(p.read_text()))
-        for p in sorted(TRACKS.glob(f"{firmware}_small_radius_*.json"))
-    ]
+    excluded: list[dict] = []
+    entries, params, version = _turn_entries(f"{firmware}_turns_*.json", straight, excluded)
+    holds, _, _ = _turn_entries(f"{firmware}_hold_*.json", straight, excluded)
+    # A radius the vehicle circled is refused whatever the load (refusing it is the safe side);
+    # one it met counts only from a flight that measures the firmware.
+    small = []
+    for p in sorted(TRACKS.glob(f"{firmware}_small_radius_*.json")):
+        doc = json.loads(p.read_text())
+        small.append(small_radius_metrics(doc) | {"measures_firmware": exclusion(doc) is None})
     doors = []
     for path in sorted(TRACKS.glob(f"{firmware}_wall_door_*.json")):
         doc = json.loads(path.read_text())
@@ -333,7 +373,8 @@ def build(firmware: str = "px4") -> dict:
             {key: doc[key] for key in ("drone_radius_m", "safety_margin_m", "resolution_m",
                                        "planned_min_clearance_m", "flown_min_clearance_m",
                                        "flown_min_at_cell", "finished")}
-            | {"speed_m_s": speed, **extra, "track": path.name}
+            | {"speed_m_s": speed, **extra, "measures_firmware": exclusion(doc) is None,
+               "track": path.name}
         )  # fmt: skip
     family = []
     for path in (sorted(TRACKS.glob(f"{firmware}_door*.json"))
@@ -345,7 +386,7 @@ def build(firmware: str = "px4") -> dict:
                                            "worst_case_flown_clearance_m",
                                            "flown_min_clearance_m", "flown_min_at_cell",
                                            "finished", "load_avg_1m_max")}
-            | {"track": path.name}
+            | {"measures_firmware": exclusion(doc) is None, "track": path.name}
         )  # fmt: skip
     straight.sort(key=lambda e: (e["hold_s"], e["speed_m_s"], e["acceptance_radius_m"]))
     by_speed: dict[float, float] = {}
@@ -381,7 +422,13 @@ def build(firmware: str = "px4") -> dict:
             "behind (the first leg, from a hover after the takeoff, to half-way)",
             "load_avg_1m_max": "the recording machine's highest 1-minute load average during "
             "the flight (SIH runs in real time; null: not recorded)",
+            "excluded_tracks": f"PX4 tracks that do not measure the firmware (load not "
+            f"recorded, or >= {LOAD_LIMIT:g}): kept in tests/data/tracks, used for nothing",
+            "measures_firmware": "wall_door / family flights: flown at a load that measures "
+            "the firmware (the same rule)",
         },
+        "load_limit_1m": LOAD_LIMIT if firmware == "px4" else None,
+        "excluded_tracks": excluded,
         "corners": entries,
         "hold_corners": holds,
         "straight_legs": straight,

@@ -25,19 +25,28 @@ Missions
   waypoint; ArduCopter: ``WPNAV_RADIUS``); then land. PX4: speeds 2 / 3 / 5 / 10 m/s, radii
   0.3 / 1 / 2 m; ArduCopter: 3 / 5 / 10 m/s, WPNAV_RADIUS 0.5 / 1 / 2 m.
 - ``small_radius`` (PX4): one 90-degree corner with a 0.1 m acceptance radius (PX4 may circle it).
+- ``hold`` (PX4): the ``turns`` legs and a last 180-degree reversal, with a 1 s hold at every
+  corner (PX4 decelerates to the waypoint and stops: the "stop at a tight corner" case).
+- ``door`` / ``bend`` (PX4): the issue's family (doors 3-5 cells, L-bends 4-6 cells, 0.5 m
+  cells, margin 0.5 m), planned and built as ``missionctl plan`` does (under the tracking
+  envelope); the flown clearance is measured like ``wall_door``. A fresh PX4 at home for each.
 - ``wall_door``: the issue's door map (tests/data/maps/wall_door.map, 0.5 m cells, start 5,5,
   goal 55,20), r 0.74 and 0.5, planned with our planner (`plan_scenario`) with the start cell on
   the SITL's home; the flown clearance is measured with `trajectory_clearance`. ArduCopter
   flies it with WPNAV_RADIUS from the plan's notes (`ardupilot_params`, the smallest corner
   slack, at least 5 cm).
 
-Each track records the machine's load average (``os.getloadavg``) before the flight.
+Each track records the machine's load average (``os.getloadavg``) before the flight and its
+highest 1-minute load average during the flight (``load_avg_1m_max``; SIH flies in real time,
+a starved one flies worse: bench/sitl_envelope.py excludes such flights, README "Tracking
+envelope on PX4 SITL").
 
 Usage::
 
     python bench/sitl_tracks.py --px4 $PX4_SITL                 # everything (about 20 min)
     python bench/sitl_tracks.py --only turns --speeds 5 --radii 1
     python bench/sitl_tracks.py --ardupilot $ARDUPILOT_SITL     # ArduCopter (about 25 min)
+    python bench/sitl_tracks.py --job turns:3:0.5 --job hold:2:1 --job bend:6:0.55   # in order
 
 The envelope is computed from the recorded tracks by ``bench/sitl_envelope.py``.
 """
@@ -91,6 +100,8 @@ TRACKS = REPO / "tests" / "data" / "tracks"
 HOME = (47.397742, 8.545594, 488.0)  # SITL home (PX4_HOME_LAT/LON/ALT, ArduCopter --home)
 ALT_M = 10.0
 TURNS_DEG = (30.0, 60.0, 90.0, 135.0)
+HOLD_TURNS_DEG = (*TURNS_DEG, 180.0)  # `hold` missions: the turns, then a reversal
+HOLD_S = 1.0  # `hold` missions: hold time at every corner (PX4 decelerates to the waypoint)
 # Read back after each mission and stored with the track: what the envelope holds for.
 RECORDED_PARAMS = {
     "px4": (
@@ -138,6 +149,12 @@ class Flight(_Flight):
         self.track: list[tuple[int, int, int, int]] = []  # time_boot_ms, lat, lon, rel alt mm
         self.reached_at: list[tuple[int, int]] = []  # (seq, time_boot_ms of the last sample)
         self.recording = False
+        self.load_max = 0.0  # the highest 1-minute load average seen while recording
+
+    def pump(self, seconds: float) -> None:
+        if self.recording:
+            self.load_max = max(self.load_max, os.getloadavg()[0])
+        super().pump(seconds)
 
     def observe(self, message) -> None:
         super().observe(message)
@@ -161,6 +178,7 @@ class Flight(_Flight):
         self.texts.clear()
         self.was_armed = False
         self.recording = True
+        self.load_max = os.getloadavg()[0]
 
     def fly_px4(self, last_seq: int, limit_s: float) -> bool:
         """Arm, start the mission, record until landed and disarmed; True if it finished."""
@@ -224,8 +242,9 @@ def turn_polyline(speed_m_s: float, turns_deg=TURNS_DEG) -> list[tuple[float, fl
     return [(round(e, 3), round(n, 3)) for e, n in points]
 
 
-def enu_mission(points, *, speed_m_s: float, radius_m: float) -> Mission:
-    """Takeoff at home, DO_CHANGE_SPEED, waypoints at `points` (east, north), land at the last."""
+def enu_mission(points, *, speed_m_s: float, radius_m: float, hold_s: float = 0.0) -> Mission:
+    """Takeoff at home, DO_CHANGE_SPEED, waypoints at `points` (east, north), land at the last.
+    `hold_s` > 0: every interior waypoint (each corner) holds that long (PX4 stops there)."""
     east = [p[0] for p in points]
     north = [p[1] for p in points]
     lat, lon = _home_georef().enu_to_geodetic(east, north)
@@ -233,9 +252,10 @@ def enu_mission(points, *, speed_m_s: float, radius_m: float) -> Mission:
         Takeoff(lat_deg=HOME[0], lon_deg=HOME[1], alt_m=ALT_M),
         ChangeSpeed(speed_m_s=speed_m_s),
     ]
-    for la, lo in zip(lat, lon, strict=True):
+    for index, (la, lo) in enumerate(zip(lat, lon, strict=True)):
+        hold = hold_s if 0 < index < len(points) - 1 else 0.0
         actions.append(
-            Waypoint(lat_deg=float(la), lon_deg=float(lo), alt_m=ALT_M,
+            Waypoint(lat_deg=float(la), lon_deg=float(lo), alt_m=ALT_M, hold_s=hold,
                      acceptance_radius_m=radius_m)
         )  # fmt: skip
     actions.append(Land(lat_deg=float(lat[-1]), lon_deg=float(lon[-1])))
@@ -248,26 +268,53 @@ def enu_mission(points, *, speed_m_s: float, radius_m: float) -> Mission:
     )
 
 
-def wall_door_plan(radius_m: float, margin_m: float):
-    """The issue's wall_door plan (start 5,5, goal 55,20, 0.5 m cells), geo-referenced so that
-    the start cell is the SITL's home; `PlanResult` of our own planner and mission builder."""
+# The door / bend family of issue 11 (as tests/planner/test_subcell.py builds it): 0.5 m cells.
+FAMILY_MARGIN_M = 0.5
+FAMILY = {"door": ((8, 4), (52, 20)), "bend": ((8, 6), (37, 27))}
+
+
+def family_map(kind: str, cells: int) -> str:
+    """The MovingAI text of a door (one-cell wall, door `cells` wide) or L-bend map."""
+    import numpy as np
+
+    if kind == "door":
+        blocked = np.zeros((25, 61), dtype=bool)
+        blocked[12, :] = True
+        blocked[12, 28 : 28 + cells] = False
+    else:
+        blocked = np.ones((40, 44), dtype=bool)
+        blocked[1:13, 1:17] = False
+        blocked[13 : 24 + cells, 8 : 8 + cells] = False
+        blocked[24 : 24 + cells, 8:31] = False
+        blocked[16:39, 31:43] = False
+    rows = ["".join("@" if b else "." for b in row) for row in blocked]
+    h, w = blocked.shape
+    return f"type octile\nheight {h}\nwidth {w}\nmap\n" + "\n".join(rows) + "\n"
+
+
+def wall_door_plan(radius_m: float, margin_m: float, *, map_path=None, start=(5, 5),
+                   goal=(55, 20), name=None):  # fmt: skip
+    """The issue's wall_door plan (start 5,5, goal 55,20, 0.5 m cells), or another map's,
+    geo-referenced so that the start cell is the SITL's home; `PlanResult` of our own planner
+    and mission builder (under the PX4 tracking envelope, as `missionctl plan`)."""
     import planner
     from missionctl.pipeline import plan_scenario
     from missions import parse_scenario
 
-    grid = planner.load_map(REPO / "tests/data/maps/wall_door.map", resolution_m=0.5)
+    map_path = map_path or REPO / "tests/data/maps/wall_door.map"
+    grid = planner.load_map(map_path, resolution_m=0.5)
     probe = GeoReference.for_grid(grid, origin_lat_deg=HOME[0], origin_lon_deg=HOME[1])
-    east, north = probe.cell_to_enu([[5, 5]])
+    east, north = probe.cell_to_enu([list(start)])
     origin_lat, origin_lon = _home_georef().enu_to_geodetic(-east, -north)
     text = f"""
-name: wall_door_r{radius_m:g}
-map: {REPO / "tests/data/maps/wall_door.map"}
+name: {name or f"wall_door_r{radius_m:g}"}
+map: {map_path}
 resolution_m: 0.5
 georef: {{origin_lat_deg: {float(origin_lat[0]):.9f}, origin_lon_deg: {float(origin_lon[0]):.9f},
           home_alt_amsl_m: {HOME[2]:g}}}
 drone: {{radius_m: {radius_m:g}, safety_margin_m: {margin_m:g}, altitude_m: {ALT_M:g}}}
-start: [5, 5]
-goals: [[55, 20]]
+start: [{start[0]}, {start[1]}]
+goals: [[{goal[0]}, {goal[1]}]]
 firmware: px4
 end_action: land
 """
@@ -327,8 +374,14 @@ def track_record(
 
 
 def _write(doc: dict, name: str) -> Path:
+    """Write the track as `name`.json, or `name`_runN.json when that exists: a re-flight keeps
+    the earlier flights (bench/sitl_envelope.py decides which measure the firmware)."""
     TRACKS.mkdir(parents=True, exist_ok=True)
     path = TRACKS / f"{name}.json"
+    run = 1
+    while path.exists():
+        path = TRACKS / f"{name}_run{run}.json"
+        run += 1
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(doc, separators=(",", ":")) + "\n")
     tmp.replace(path)
@@ -356,6 +409,16 @@ def _jobs(args, firmware: str) -> list[tuple[str, float, float]]:
     # ArduCopter ignores the item's acceptance radius (WPNAV_RADIUS governs): nothing to learn.
     if args.only in (None, "small_radius") and firmware == "px4":
         jobs.append(("small_radius", 3.0, 0.1))
+    if args.only in (None, "hold") and firmware == "px4":
+        for speed in args.speeds or [2.0, 3.0, 5.0]:
+            jobs.append(("hold", speed, args.hold_radius))
+    if args.job:  # KIND:A:B, flown in the order given, instead of the sets above
+        jobs = []
+        for spec in args.job:
+            kind, a, b = spec.split(":")
+            if kind not in ("turns", "hold", "small_radius", "wall_door", *FAMILY):
+                raise SystemExit(f"--job {spec}: unknown kind {kind!r}")
+            jobs.append((kind, float(a), float(b)))
     return jobs
 
 
@@ -382,12 +445,16 @@ def run(args) -> int:
     sitl = None
     try:
         for kind, a, b in jobs:
+            _wait_for_load(args.max_load, args.max_wait_s)
             for attempt in range(3):
                 if sitl is None:
                     sitl, flight, client, version = _boot(firmware, binary, instance)
-                flown = _fly_job(firmware, flight, client, version, kind, a, b)
-                if firmware == "ardupilot" or not flown:
+                flown = _fly_job(firmware, flight, client, version, kind, a, b, sitl.pid)
+                if firmware == "ardupilot" or not flown or args.fresh or kind in FAMILY:
                     # ArduCopter: a fresh SITL for every flight, so each takes off from home.
+                    # A door / bend plan's home is its start cell: a fresh PX4 at home, not
+                    # where the last mission landed. --fresh: every flight from a fresh boot
+                    # (none inherits a previous flight's estimator state).
                     flight.link.close()
                     sitl.stop()
                     sitl = None
@@ -406,9 +473,24 @@ def run(args) -> int:
     return 0
 
 
+def _wait_for_load(limit: float | None, max_wait_s: float) -> None:
+    """Wait (up to `max_wait_s`) until the 1-minute load average is below `limit`: a PX4 SIH
+    flight measures the firmware only below bench/sitl_envelope.py's LOAD_LIMIT."""
+    if limit is None:
+        return
+    deadline = time.monotonic() + max_wait_s
+    while (load := os.getloadavg()[0]) >= limit and time.monotonic() < deadline:
+        print(f"  load {load:.2f} >= {limit:g}: waiting", flush=True)
+        time.sleep(15.0)
+
+
 def _job_name(firmware: str, kind: str, a: float, b: float) -> str:
     if kind == "wall_door":
         return f"{firmware}_wall_door_r{a:g}_m{b:g}"
+    if kind in FAMILY:
+        return f"{firmware}_{kind}{a:g}_r{b:g}"
+    if kind == "hold":
+        return f"{firmware}_hold_v{a:g}_a{b:g}_h{HOLD_S:g}"
     return f"{firmware}_{kind}_v{a:g}_a{b:g}"
 
 
@@ -442,13 +524,38 @@ def _boot(firmware: str, binary: Path, instance: int | None):
     return sitl, flight, MissionClient(link), version
 
 
+def _run_delay_ns(pid: int) -> int:
+    """Time the SITL's threads have spent runnable but waiting for a CPU (the kernel's
+    /proc/PID/task/*/schedstat, second field, ns): how starved the simulator was."""
+    total = 0
+    for stat in Path(f"/proc/{pid}/task").glob("*/schedstat"):
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            total += int(stat.read_text().split()[1])
+    return total
+
+
 def _fly_job(
-    firmware: str, flight: Flight, client, version: str, kind: str, a: float, b: float
+    firmware: str, flight: Flight, client, version: str, kind: str, a: float, b: float,
+    pid: int,
 ) -> bool:
     """Fly one job and write its track; False (nothing written) if it never reached altitude."""
     meta: dict
     name = _job_name(firmware, kind, a, b)
-    if kind == "wall_door":
+    if kind in FAMILY:
+        start, goal = FAMILY[kind]
+        map_file = Path(tempfile.mkdtemp(prefix="family_")) / f"{kind}{a:g}.map"
+        map_file.write_text(family_map(kind, int(a)))
+        result = wall_door_plan(b, FAMILY_MARGIN_M, map_path=map_file, start=start, goal=goal,
+                                name=f"{kind}{a:g}_r{b:g}")  # fmt: skip
+        mission = dataclasses.replace(result.mission, fence=(), rally=())
+        speed = mission.cruise_speed_m_s
+        meta = {"family": kind, "cells": int(a), "drone_radius_m": b,
+                "safety_margin_m": FAMILY_MARGIN_M, "resolution_m": 0.5,
+                "start": list(start), "goal": list(goal),
+                "worst_case_flown_clearance_m": round(result.flown.worst_clearance_m, 4),
+                "planned_min_clearance_m": None}  # fmt: skip
+        set_params = {}
+    elif kind == "wall_door":
         result = wall_door_plan(a, b)
         # The route only: the fence is not flown (and a fence breach would end the flight).
         mission = dataclasses.replace(result.mission, fence=(), rally=())
@@ -459,10 +566,12 @@ def _fly_job(
         set_params = ardupilot_params(result) if firmware == "ardupilot" else {}
     else:
         speed, radius = a, b
-        points = turn_polyline(speed) if kind == "turns" else turn_polyline(speed, (90.0,))
-        mission = enu_mission(points, speed_m_s=speed, radius_m=radius)
+        turns = {"turns": TURNS_DEG, "hold": HOLD_TURNS_DEG}.get(kind, (90.0,))
+        points = turn_polyline(speed, turns)
+        hold = HOLD_S if kind == "hold" else 0.0
+        mission = enu_mission(points, speed_m_s=speed, radius_m=radius, hold_s=hold)
         meta = {"speed_m_s": speed, "acceptance_radius_m": radius, "corners_enu_m": points,
-                "turns_deg": list(TURNS_DEG if kind == "turns" else (90.0,))}  # fmt: skip
+                "turns_deg": list(turns), "hold_s": hold}  # fmt: skip
         set_params = {"WPNAV_RADIUS": round(radius * 100)} if firmware == "ardupilot" else {}
     if firmware == "px4":
         set_params["MPC_XY_CRUISE"] = speed
@@ -473,20 +582,24 @@ def _fly_job(
     if not upload.verified:
         raise RuntimeError(f"{name}: upload not verified")
     last = len(sent.items) - 1
-    limit = 90.0 if kind == "small_radius" else 240.0
+    limit = 90.0 if kind == "small_radius" else 300.0
     load = os.getloadavg()
     t = time.monotonic()
     if firmware == "px4":
         for param, value in set_params.items():
             flight.set_param(param, value)
+        waited, started = _run_delay_ns(pid), time.monotonic()
         finished = flight.fly_px4(last, limit)
+        meta["run_delay_ms_per_s"] = round(
+            (_run_delay_ns(pid) - waited) / 1e6 / max(time.monotonic() - started, 1e-3), 2
+        )
     else:
         finished = flight.fly_ardupilot(sent, set_params, limit)
     if max((s[3] for s in flight.track), default=0) < 800 * ALT_M:
         return False
     params = {p: flight.read_param(p) for p in RECORDED_PARAMS[firmware]}
     waypoints = [i.seq for i in sent.items if i.command == 16 and i.seq > 0]
-    if kind == "wall_door":
+    if kind == "wall_door" or kind in FAMILY:
         takeoff = next((i.seq for i in sent.items if i.command == 22), 0)
         # from the takeoff at the start cell (PX4 reports it reached; ArduCopter, already in
         # the air when AUTO starts, too)
@@ -499,6 +612,9 @@ def _fly_job(
         window = (flight.track[0][0], flight.track[-1][0])
     meta["finished"] = finished
     meta["load_average_before"] = [round(v, 2) for v in load]
+    # The machine's load while it flew: SIH runs in real time, a starved one flies badly.
+    meta["load_avg_1m_max"] = round(max(flight.load_max, load[0]), 2)
+    meta["host_cpus"] = os.cpu_count()
     if firmware == "ardupilot":
         meta["note"] = (
             "ArduCopter ignores a waypoint's acceptance radius (param2): WPNAV_RADIUS governs "
@@ -506,15 +622,17 @@ def _fly_job(
         )
     doc = track_record(flight, sent, firmware=firmware, version=version, params=params,
                        kind=kind, meta=meta, window=window, step=step)  # fmt: skip
-    if kind == "wall_door":
+    if kind == "wall_door" or kind in FAMILY:
         doc.update(_wall_door_clearance(result, sent, flight))
     path = _write(doc, name)
     print(
-        f"{name}: finished {finished}, {time.monotonic() - t:.0f} s, load {load[0]:.2f}, "
+        f"{name}: finished {finished}, {time.monotonic() - t:.0f} s, load {load[0]:.2f}"
+        f"-{meta['load_avg_1m_max']:.2f}, "
         f"{len(doc['track']['t_ms'])} samples kept, reached {len(flight.reached_at)} -> "
         f"{path.relative_to(REPO)}"
         + (f", flown {doc['flown_min_clearance_m']:.3f} m planned "
-           f"{doc['planned_min_clearance_m']:.3f} m" if kind == "wall_door" else ""),
+           f"{doc['planned_min_clearance_m']:.3f} m"
+           if kind == "wall_door" or kind in FAMILY else ""),
         flush=True,
     )  # fmt: skip
     return True
@@ -555,7 +673,20 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--px4", help="PX4 SITL binary (default: $PX4_SITL)")
     parser.add_argument("--ardupilot", help="ArduCopter SITL binary (flies ArduCopter)")
-    parser.add_argument("--only", choices=("turns", "small_radius", "wall_door"))
+    parser.add_argument("--only", choices=("turns", "small_radius", "wall_door", "hold"))
+    parser.add_argument(
+        "--job", action="append", metavar="KIND:A:B",
+        help="fly only these, in order: turns|hold|small_radius:SPEED:RADIUS, "
+        "wall_door:R:MARGIN, door|bend:CELLS:R (repeatable)",
+    )  # fmt: skip
+    parser.add_argument("--max-load", type=float,
+                        help="before each flight wait until the 1-minute load is below this")
+    parser.add_argument("--max-wait-s", type=float, default=300.0,
+                        help="longest wait for --max-load (then fly anyway; the load is recorded)")
+    parser.add_argument("--hold-radius", type=float, default=0.3,
+                        help="acceptance radius of the hold missions (m)")  # fmt: skip
+    parser.add_argument("--fresh", action="store_true",
+                        help="a fresh SITL for every flight (PX4: one for all)")  # fmt: skip
     parser.add_argument("--speeds", type=float, nargs="+",
                         help="m/s (PX4: 2 3 5 10, ArduCopter: 3 5 10)")
     parser.add_argument("--radii", type=float, nargs="+",

@@ -58,6 +58,9 @@ def test_envelope_covers_every_recorded_turn_track(committed):
     assert envelope.firmware_version == committed["firmware_version"]
     assert envelope.params["MPC_ACC_HOR"] == committed["holds_for_params"]["MPC_ACC_HOR"]
     docs = [json.loads(p.read_text()) for p in sorted(TRACKS.glob("px4_turns_*.json"))]
+    # Only flights that measure the firmware (README: load below the limit) make the envelope.
+    docs = [d for d in docs if d.get("load_avg_1m_max") is not None
+            and d["load_avg_1m_max"] < committed["load_limit_1m"]]  # fmt: skip
     # A (speed, radius) pair with a corner PX4 missed (and came back to) is not used.
     missed = {(e["speed_m_s"], e["acceptance_radius_m"]) for e in committed["corners"]
               if e["missed"]}  # fmt: skip
@@ -209,6 +212,26 @@ def test_hold_corners_are_looked_up_apart_from_flying_through(committed):
                                   entry["max_offset_next_leg_m"])  # fmt: skip
         # Flying through the same corner is a different measurement.
         assert envelope.hold_speeds_m_s
+
+
+def test_only_flights_below_the_load_limit_measure_the_firmware(committed):
+    # README "Tracking envelope on PX4 SITL": a SIH flight at a 1-minute load average of 2.5
+    # or more (or an unrecorded one) is kept in tests/data/tracks, listed with its reason, and
+    # used for no corner, stop or straight leg.
+    assert committed["load_limit_1m"] == 2.5
+    excluded = {e["track"] for e in committed["excluded_tracks"]}
+    for path in sorted(TRACKS.glob("px4_*.json")):
+        doc = json.loads(path.read_text())
+        load = doc.get("load_avg_1m_max")
+        if not path.name.startswith(("px4_turns_", "px4_hold_")):
+            continue
+        assert (path.name in excluded) == (load is None or load >= 2.5), path.name
+    used = {e["track"] for key in ("corners", "hold_corners", "straight_legs")
+            for e in committed[key]}  # fmt: skip
+    assert used and not used & excluded
+    assert all(e["load_avg_1m_max"] < 2.5 for e in committed["corners"] + committed["hold_corners"])
+    # The excluded tracks are still there, to be looked at.
+    assert all((TRACKS / name).is_file() for name in excluded)
 
 
 def test_the_acceptance_radius_floor_excludes_every_radius_that_was_missed(committed):

@@ -1,5 +1,8 @@
 """Fly the planned warehouse mission on real PX4 and ArduPilot SITL and measure the flown path.
 
+PX4 flies the mission the builder makes now (`missionctl plan` of the default demo scenario,
+under the measured PX4 tracking envelope); ArduPilot the recorded warehouse plan.
+
 The vehicle's own GLOBAL_POSITION_INT reports (20 Hz) are the trajectory; its clearance is
 measured exactly against the real (uninflated) obstacle squares of the map
 (`missionctl.pipeline.trajectory_clearance`), and must be at least the drone radius.
@@ -14,7 +17,7 @@ import pytest
 from mavlink_bridge import MissionClient
 from mavlink_bridge.external_flight import fly_uploaded_mission
 from missionctl.pipeline import trajectory_clearance
-from missions import Command, load_scenario, read_mission
+from missions import DEFAULT_SCENARIO, Command, load_scenario, read_mission
 
 pytestmark = pytest.mark.sitl
 
@@ -22,20 +25,31 @@ REPO = Path(__file__).parents[2]
 PLAN = REPO / "tests" / "data" / "sitl" / "warehouse.plan"  # `missionctl plan warehouse` + rally
 
 
-@pytest.fixture(scope="module")
-def world():
-    """The warehouse map and geo-reference the plan was made on."""
+def _world(name: str):
     import planner
     from missionctl._plan_files import georef_for
 
-    scenario = load_scenario(REPO / "sim_configs" / "warehouse.yaml")
+    scenario = load_scenario(REPO / "sim_configs" / f"{name}.yaml")
     grid = planner.load_map(scenario.map_path, resolution_m=scenario.resolution_m)
     return scenario, grid, georef_for(scenario, grid)
 
 
-def test_flying_the_planned_mission_keeps_the_drone_radius(sitl, world):
-    scenario, grid, georef = world
-    plan = read_mission(PLAN)
+def _built(scenario):
+    """The builder's PX4 mission (`missionctl plan`), and its worst case under the envelope."""
+    from missionctl.pipeline import plan_scenario
+
+    result = plan_scenario(scenario, None, figure=False)
+    return result.mission, result.flown.worst_clearance_m
+
+
+def test_flying_the_planned_mission_keeps_the_drone_radius(sitl):
+    if sitl.firmware == "px4":
+        # Its start cell is the SITL's home (tests/sitl/conftest.py).
+        scenario, grid, georef = _world(DEFAULT_SCENARIO)
+        plan, worst = _built(scenario)
+    else:
+        scenario, grid, georef = _world("warehouse")
+        plan, worst = read_mission(PLAN), None
     link = sitl.link()
     client = MissionClient(link)
     result = client.upload(plan)
@@ -55,7 +69,8 @@ def test_flying_the_planned_mission_keeps_the_drone_radius(sitl, world):
         f"\n{sitl.firmware} {sitl.version}: flew {flight.trajectory.horizontal_length_m:.1f} m in "
         f"{flight.seconds:.0f} s, {flown.samples} samples, min flown clearance "
         f"{flown.min_clearance_m:.3f} m at cell {flown.at_xy[0]:.1f},{flown.at_xy[1]:.1f} "
-        f"(r = {scenario.drone.radius_m} m, planned 0.632 m); params {params}"
+        f"(r = {scenario.drone.radius_m} m, {scenario.name}, worst case under the envelope "
+        f"{worst}); params {params}"
     )
     assert not flown.outside_map
     assert flown.min_clearance_m >= scenario.drone.radius_m
