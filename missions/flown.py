@@ -360,6 +360,32 @@ def plan_flown(
                 break
         if not changed:
             break
+    # Each corner as it is flown: at the faster of its two legs' final speeds, which the leg
+    # limits may have lowered below the corner's own choice. The measurement there (the next
+    # measured speed at or above) must exist for the chosen radius and fit the slack; else
+    # another measured radius, or a stop, at that speed.
+    for i in range(1, n - 1):
+        if not math.isfinite(window_slack[i]):
+            continue
+        v = float(max(seg[i - 1], seg[i]))
+        slack = float(window_slack[i])
+        options = [(radius[i], bool(hold[i]))] + [
+            (r, h) for h in (bool(hold[i]), True) for r in (radius_sets[0] if not single_radius
+                                                           else [radius[i]])
+            if not (fixed[i] and not h)
+        ]  # fmt: skip
+        devs = [(_deviation(envelope, v, turns[i], r, h), r, h) for r, h in options]
+        fit = next(((d, r, h) for d, r, h in devs if d <= slack + 1e-9), None)
+        if fit is None:
+            need = min(d for d, _, _ in devs)
+            raise FlownClearanceError(
+                f"{where_vertex(i)} (turn {turns[i]:.0f} degrees): flown at {v:g} m/s (its "
+                f"legs' speed), clearance leaves {slack:.3f} m over the drone radius "
+                f"{radius_m:g} m, but {envelope.firmware_version} strays {need:.3f} m there "
+                f"(short by {need - slack:.3f} m)",
+                where=where_vertex(i), shortfall_m=need - slack,
+            )  # fmt: skip
+        deviation[i], radius[i], hold[i] = fit
     # Worst case: corners over their window, legs by their own cross-track error.
     worst = math.inf
     at: tuple[float, float] = (float(p[0][0]), float(p[0][1]))

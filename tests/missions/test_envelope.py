@@ -117,7 +117,9 @@ def test_corner_deviations_match_shapely_on_the_recorded_tracks(committed):
         assert entry["outside_m"] == pytest.approx(outside, abs=2e-3), entry
         assert entry["closest_to_corner_m"] == pytest.approx(closest, abs=2e-3), entry
         checked += 1
-    assert checked == 4 * len(list(TRACKS.glob("px4_turns_*.json")))
+    excluded = {e["track"] for e in committed["excluded_tracks"]}
+    used = [p for p in TRACKS.glob("px4_turns_*.json") if p.name not in excluded]
+    assert checked == 4 * len(used)
 
 
 def test_lookup_is_the_measurement_on_the_grid_and_never_below_it_between(committed):
@@ -140,10 +142,15 @@ def test_lookup_is_the_measurement_on_the_grid_and_never_below_it_between(commit
                                             e["max_offset_next_leg_m"]))  # fmt: skip
         assert got.outside_m == worst["outside_m"]
         assert got.inside_m == worst["inside_m"]
-    between = envelope.corner(speed_m_s=7.0, turn_deg=75.0, acceptance_radius_m=1.5)
-    for radius in (1.0, 2.0):
-        # 7 m/s and 75 degrees are answered by the measurements at 10 m/s and 90 degrees.
-        measured = envelope.corner(speed_m_s=10.0, turn_deg=90.0, acceptance_radius_m=radius)
+    # Between two measured speeds, turns and radii: answered by the next speed and turn at or
+    # above and both radii around it (here the fastest speed, 90 degrees, the widest radii).
+    slow, fast = envelope.speeds_m_s[-2:]
+    measured_radii = [r for r in envelope.radii_m if (fast, 90.0, r) in envelope._table]
+    low, high = measured_radii[-2:] if len(measured_radii) > 1 else measured_radii * 2
+    between = envelope.corner(speed_m_s=(slow + fast) / 2, turn_deg=75.0,
+                              acceptance_radius_m=(low + high) / 2)  # fmt: skip
+    for radius in (low, high):
+        measured = envelope.corner(speed_m_s=fast, turn_deg=90.0, acceptance_radius_m=radius)
         assert between.outside_m >= measured.outside_m
         assert between.inside_m >= measured.inside_m
     assert between.worst_m >= max(between.outside_m, between.inside_m)
@@ -153,8 +160,8 @@ def test_lookup_is_the_measurement_on_the_grid_and_never_below_it_between(commit
     "corner, words",
     [
         ({"speed_m_s": 12.0, "turn_deg": 90.0, "acceptance_radius_m": 1.0}, "speed 12"),
-        ({"speed_m_s": 3.0, "turn_deg": 170.0, "acceptance_radius_m": 1.0}, "turn 170"),
-        ({"speed_m_s": 3.0, "turn_deg": 90.0, "acceptance_radius_m": 0.1}, "radius 0.1"),
+        ({"speed_m_s": 2.0, "turn_deg": 170.0, "acceptance_radius_m": 1.0}, "turn 170"),
+        ({"speed_m_s": 2.0, "turn_deg": 90.0, "acceptance_radius_m": 0.1}, "radius 0.1"),
         ({"speed_m_s": float("nan"), "turn_deg": 90.0, "acceptance_radius_m": 1.0}, "speed_m_s"),
     ],
 )

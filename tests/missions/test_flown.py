@@ -192,7 +192,8 @@ def test_a_long_straight_through_a_door_slows_for_the_door_only():
     rows = {e["speed_m_s"]: e["cross_track_m"] for e in ENVELOPE["straight_cross_track_m"]}
     precise = min(rows, key=rows.get)
     cruise = max(v for v in rows if rows[v] > rows[precise] + 0.02)
-    radius = round(1.25 - rows[precise] - 0.005, 3)
+    # (0.03 m below that: from about 1.02 m the planner's route jogs one cell at the door.)
+    radius = round(1.25 - rows[precise] - 0.03, 3)
     grid = open_room()
     _, (mission, flown) = build(grid, (81, 2), (81, 197), radius, speed=cruise)
     speeds = flown.segment_speed_m_s
@@ -241,3 +242,25 @@ def test_ardupilot_is_built_under_the_arducopter_envelope_with_one_wpnav_radius(
     cm = round(float(flown.acceptance_radius_m[-1]) * 100)
     assert any(f"WPNAV_RADIUS {cm} cm, WPNAV_SPEED 300 cm/s" in n for n in mission.notes)
     assert flown.worst_clearance_m >= drone.radius_m
+
+
+def test_a_turn_sharper_than_any_flown_through_is_a_stop_not_a_refusal():
+    # Flying through, PX4 was measured up to 135 degrees; a 170-degree turn (a reversal in an
+    # aisle) is flown as a stop (hold: the vehicle decelerates to the waypoint, then leaves
+    # along the next leg), answered by the stops measured up to 180 degrees.
+    from missions.envelope import load_envelope
+    from missions.flown import plan_flown
+
+    envelope = load_envelope("px4")
+    assert envelope.turns_deg[-1] < 170 <= max(k[1] for k in envelope._hold)
+    points = np.array([[0.0, 0.0], [60.0, 0.0], [0.0, 10.6]])  # 170 degrees at (60, 0)
+    assert turn_angles_deg(points)[1] == pytest.approx(170.0, abs=0.1)
+    flown = plan_flown(points, np.array([3.0, 3.0]), resolution_m=RES, radius_m=0.5,
+                       cruise_speed_m_s=2.0, envelope=envelope)  # fmt: skip
+    assert flown.hold.tolist() == [False, True, False]
+    rows = [e for e in ENVELOPE["hold_corners"] if round(e["turn_deg"]) == 180]
+    # The stop's deviation is a measured one at 180 degrees (never below it).
+    assert flown.deviation_m[1] >= min(
+        max(e["outside_m"], e["inside_m"], e["max_offset_next_leg_m"]) for e in rows
+    )
+    assert flown.worst_clearance_m >= 0.5
