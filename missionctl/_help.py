@@ -38,7 +38,7 @@ def exit_code_text(width: int = 88) -> str:
 EXAMPLES = {
     "missionctl": """\
 examples:
-  missionctl demo                                   # the whole loop on the bundled warehouse
+  missionctl demo                                   # the whole loop on the bundled warehouse_wide
   missionctl plan warehouse --out out               # plan a bundled scenario into ./out
   missionctl sim --listen 127.0.0.1:14550 &         # a loopback autopilot
   missionctl upload out/warehouse.plan --connect udpout:127.0.0.1:14550

@@ -368,15 +368,16 @@ def _build_parser() -> _Parser:
         epilog=EXAMPLES["demo"],
         help="plan, write files, upload to an in-process autopilot, verify, fly, check",
         description="The whole loop on one machine: plan the scenario (default: the bundled "
-        "warehouse), write the mission files, start a loopback autopilot with a simulated "
+        "warehouse_wide), write the mission files, start a loopback autopilot with a simulated "
         "vehicle, upload and verify, arm and start the mission, fly it faster than real "
         "time, and measure the flown trajectory's clearance against the real obstacles.",
     )
     demo.add_argument(
         "scenario",
         nargs="?",
-        help="scenario YAML or bundled name (warehouse, city_block, paper_figure4, "
-        "paper_figure5, paper_figure5_fine, paper_figure6, narrow_passage); default warehouse",
+        help="scenario YAML or bundled name (warehouse_wide, warehouse, city_block, "
+        "paper_figure4, paper_figure5, paper_figure5_fine, paper_figure6, narrow_passage); "
+        "default warehouse_wide",
     )
     demo.add_argument(
         "--out", metavar="DIR",

@@ -52,7 +52,7 @@ __all__ = [
     "scenario_schema",
 ]
 
-DEFAULT_SCENARIO = "warehouse"
+DEFAULT_SCENARIO = "warehouse_wide"
 _SCHEMA_FILE = Path(__file__).with_name("scenario.schema.json")
 _HEX_KEY = re.compile(r"^[0-9a-fA-F]{64}$")
 # Scenario files are small; refusing big ones keeps a mistaken path (a map, a log) from

@@ -1,11 +1,13 @@
 # The default scenario of `missionctl demo`: the warehouse of warehouse.yaml with 1.5x wider
-# aisles (the same map read at 0.75 m cells: a 45 m x 30 m hall, 3 m aisles, 1.5 m racks).
-# Why not warehouse.yaml: PX4 1.15.2 strays up to about 0.5 m from the planned legs around a
-# corner even at 1 m/s (missions/envelopes/px4-1.15.2.json), and warehouse.yaml's 2 m aisles
-# leave a 0.25 m drone about 0.5 m: `missionctl plan warehouse` refuses it (exit 3). Here the
-# aisles leave room for the measured envelope (README "Safety guarantees").
+# aisles (the same map read at 0.75 m cells: a 45 m x 30 m hall, 3 m aisles, 1.5 m racks), one
+# flight from the loading dock into aisle 2, landing there.
+# Why not warehouse.yaml: its route turns back at each goal (174-180 degrees, a stop), and
+# PX4 1.15.2's stops are not measured at a load that measures the firmware yet
+# (missions/envelopes/px4-1.15.2.json, README "Tracking envelope on PX4 SITL"), so
+# `missionctl plan warehouse` refuses it (exit 3). One goal has no stop; the wider aisles leave
+# a 0.25 m drone room for the measured corner deviations (README "Safety guarantees").
 name: warehouse_wide
-description: Two-stop rack inspection in a warehouse with 3 m aisles, back to the dock
+description: From the loading dock into aisle 2 of a warehouse with 3 m aisles, landing there
 map: maps/warehouse.map
 resolution_m: 0.75
 georef:
@@ -25,8 +27,6 @@ inflation:
 start: [4, 20]                   # loading dock
 goals:
   - [45, 13]                     # aisle 2, east block
-  - [25, 25]                     # aisle 4, west block
-  - [5, 20]                      # back to the loading dock
 firmware: px4
 end_action: land
 hold_s: 1

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from missionctl.cli import main
+from missions import DEFAULT_SCENARIO
 
 ROOM = """\
 ............
@@ -44,10 +45,23 @@ def test_default_demo_flies_the_warehouse_with_clearance_above_the_radius(capsys
     clearance, radius = flown(out)
     assert clearance >= radius
     assert "verified by readback" in out and "flight: finished" in out
-    for name in ("warehouse.plan", "warehouse.waypoints", "warehouse.geojson",
-                 "warehouse_flight.png"):
-        assert (tmp_path / name).is_file()
-    assert "warehouse_flight.png" in out
+    for suffix in (".plan", ".waypoints", ".geojson", "_flight.png"):
+        assert (tmp_path / f"{DEFAULT_SCENARIO}{suffix}").is_file()
+    assert f"{DEFAULT_SCENARIO}_flight.png" in out
+
+
+def test_default_demo_is_built_and_flown_under_the_measured_px4_envelope(capsys, tmp_path):
+    # No --flight-envelope none: the bundled default scenario must pass the measured PX4
+    # tracking envelope (README "Safety guarantees"), and its simulated flight agrees.
+    code = main(["demo", "--out", str(tmp_path), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    report = json.loads(out)
+    radius = report["plan"]["drone"]["radius_m"]
+    worst = report["plan"]["worst_case_flown_clearance_m"]
+    assert worst is not None and worst >= radius
+    assert report["flight"]["finished"] and report["flight"]["clearance_ok"]
+    assert report["flight"]["flown_min_clearance_m"] >= radius
 
 
 def test_narrow_passage_demo_shows_uniform_failing_and_local_flying(capsys, tmp_path):
