@@ -306,7 +306,10 @@ def plan_flown(
                             + "/".join(f"{r:g}" for r in radius_set)
                             + f" m is not in the measured envelope of "
                             f"{envelope.firmware_version} (turns up to "
-                            f"{envelope.turns_deg[-1]:g} degrees): no flown clearance is known",
+                            f"{envelope.turns_deg[-1]:g} degrees flying through; "
+                            + (f"with a stop up to {max(k[1] for k in envelope._hold):g}"
+                               if envelope._hold else "no usable stop measured")
+                            + "): no flown clearance is known",
                             where=where_vertex(i), shortfall_m=math.inf,
                         )  # fmt: skip
                     raise FlownClearanceError(

@@ -35,9 +35,9 @@ def test_missionctl_demo_runs_in_a_fresh_venv(tmp_path):
     work = tmp_path / "elsewhere"
     work.mkdir()
     demo = subprocess.run(
-        # The drawn route (the bundled warehouse is refused under the PX4 envelope measured
-        # on a loaded machine, see README "Safety guarantees"): the install is under test.
-        [str(venv / "bin" / "missionctl"), "demo", "--flight-envelope", "none"],
+        # The default scenario, built under the measured PX4 envelope (README "Safety
+        # guarantees"): the install is under test.
+        [str(venv / "bin" / "missionctl"), "demo"],
         capture_output=True, text=True, timeout=240, env=env, cwd=work,
     )
     assert demo.returncode == 0, demo.stdout[-2000:] + demo.stderr[-2000:]
@@ -45,7 +45,8 @@ def test_missionctl_demo_runs_in_a_fresh_venv(tmp_path):
                       demo.stdout)
     assert match, demo.stdout
     assert float(match.group(1)) >= float(match.group(2))
-    assert (work / "missionctl-demo" / "warehouse" / "warehouse_flight.png").is_file()
+    name = "warehouse_wide"  # missions.DEFAULT_SCENARIO
+    assert (work / "missionctl-demo" / name / f"{name}_flight.png").is_file()
 
 
 @pytest.mark.slow

@@ -244,23 +244,49 @@ def test_ardupilot_is_built_under_the_arducopter_envelope_with_one_wpnav_radius(
     assert flown.worst_clearance_m >= drone.radius_m
 
 
+def _envelope_with(corner_turns, hold_turns):
+    """A small envelope of the committed file's form: 1 m/s, 0.3 m; every corner strays 0.2 m
+    flying through and 0.3 m with a stop (a unit of the builder's policy, not PX4's numbers)."""
+    from missions.envelope import TrackingEnvelope
+
+    def rows(turns, dev, hold):
+        return [{"speed_m_s": 1.0, "acceptance_radius_m": 0.3, "turn_deg": t, "outside_m": dev,
+                 "inside_m": dev, "max_offset_next_leg_m": dev, "missed": False,
+                 **({"hold_s": 1.0} if hold else {})} for t in turns]  # fmt: skip
+
+    return TrackingEnvelope.from_dict({
+        "firmware": "px4", "firmware_version": "test", "holds_for_params": {"MPC_ACC_HOR": 3.0},
+        "corners": rows(corner_turns, 0.2, False), "hold_corners": rows(hold_turns, 0.3, True),
+        "straight_cross_track_m": [{"speed_m_s": 1.0, "cross_track_m": 0.1}],
+        "acceptance_radius_floor": {"min_acceptance_radius_m": 0.3},
+    })  # fmt: skip
+
+
 def test_a_turn_sharper_than_any_flown_through_is_a_stop_not_a_refusal():
-    # Flying through, PX4 was measured up to 135 degrees; a 170-degree turn (a reversal in an
-    # aisle) is flown as a stop (hold: the vehicle decelerates to the waypoint, then leaves
-    # along the next leg), answered by the stops measured up to 180 degrees.
-    from missions.envelope import load_envelope
+    # Flown through up to 135 degrees, stops measured up to 180: a 170-degree turn (a reversal
+    # in an aisle) is flown as a stop (the vehicle decelerates to the waypoint, then leaves
+    # along the next leg), answered by the stop at 180 degrees.
     from missions.flown import plan_flown
 
-    envelope = load_envelope("px4")
-    assert envelope.turns_deg[-1] < 170 <= max(k[1] for k in envelope._hold)
     points = np.array([[0.0, 0.0], [60.0, 0.0], [0.0, 10.6]])  # 170 degrees at (60, 0)
     assert turn_angles_deg(points)[1] == pytest.approx(170.0, abs=0.1)
+    envelope = _envelope_with((30.0, 60.0, 90.0, 135.0), (30.0, 90.0, 180.0))
     flown = plan_flown(points, np.array([3.0, 3.0]), resolution_m=RES, radius_m=0.5,
-                       cruise_speed_m_s=2.0, envelope=envelope)  # fmt: skip
+                       cruise_speed_m_s=1.0, envelope=envelope)  # fmt: skip
     assert flown.hold.tolist() == [False, True, False]
-    rows = [e for e in ENVELOPE["hold_corners"] if round(e["turn_deg"]) == 180]
-    # The stop's deviation is a measured one at 180 degrees (never below it).
-    assert flown.deviation_m[1] >= min(
-        max(e["outside_m"], e["inside_m"], e["max_offset_next_leg_m"]) for e in rows
-    )
-    assert flown.worst_clearance_m >= 0.5
+    assert flown.deviation_m[1] == pytest.approx(0.3)
+    # Without a stop measured that sharp there is no answer: refused, not guessed.
+    with pytest.raises(FlownClearanceError, match="170 degrees"):
+        plan_flown(points, np.array([3.0, 3.0]), resolution_m=RES, radius_m=0.5,
+                   cruise_speed_m_s=1.0, envelope=_envelope_with((30.0, 135.0), (30.0, 135.0)))
+
+
+def test_the_three_goal_warehouse_is_refused_at_its_first_goal_reversal(capsys, tmp_path):
+    # README: its route turns back at each goal (a stop), and no stop of PX4 is measured below
+    # the load limit; the default demo scenario (one goal) is what passes.
+    from missionctl.cli import main
+
+    code = main(["plan", "warehouse", "--no-figure", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 3
+    assert "(45, 13)" in err and "174 degrees" in err
