@@ -58,6 +58,9 @@ def test_envelope_covers_every_recorded_turn_track(committed):
     assert envelope.firmware_version == committed["firmware_version"]
     assert envelope.params["MPC_ACC_HOR"] == committed["holds_for_params"]["MPC_ACC_HOR"]
     docs = [json.loads(p.read_text()) for p in sorted(TRACKS.glob("px4_turns_*.json"))]
+    # Only flights that measure the firmware (README: load below the limit) make the envelope.
+    docs = [d for d in docs if d.get("load_avg_1m_max") is not None
+            and d["load_avg_1m_max"] < committed["load_limit_1m"]]  # fmt: skip
     # A (speed, radius) pair with a corner PX4 missed (and came back to) is not used.
     missed = {(e["speed_m_s"], e["acceptance_radius_m"]) for e in committed["corners"]
               if e["missed"]}  # fmt: skip
@@ -114,7 +117,9 @@ def test_corner_deviations_match_shapely_on_the_recorded_tracks(committed):
         assert entry["outside_m"] == pytest.approx(outside, abs=2e-3), entry
         assert entry["closest_to_corner_m"] == pytest.approx(closest, abs=2e-3), entry
         checked += 1
-    assert checked == 4 * len(list(TRACKS.glob("px4_turns_*.json")))
+    excluded = {e["track"] for e in committed["excluded_tracks"]}
+    used = [p for p in TRACKS.glob("px4_turns_*.json") if p.name not in excluded]
+    assert checked == 4 * len(used)
 
 
 def test_lookup_is_the_measurement_on_the_grid_and_never_below_it_between(committed):
@@ -137,10 +142,15 @@ def test_lookup_is_the_measurement_on_the_grid_and_never_below_it_between(commit
                                             e["max_offset_next_leg_m"]))  # fmt: skip
         assert got.outside_m == worst["outside_m"]
         assert got.inside_m == worst["inside_m"]
-    between = envelope.corner(speed_m_s=7.0, turn_deg=75.0, acceptance_radius_m=1.5)
-    for radius in (1.0, 2.0):
-        # 7 m/s and 75 degrees are answered by the measurements at 10 m/s and 90 degrees.
-        measured = envelope.corner(speed_m_s=10.0, turn_deg=90.0, acceptance_radius_m=radius)
+    # Between two measured speeds, turns and radii: answered by the next speed and turn at or
+    # above and both radii around it (here the fastest speed, 90 degrees, the widest radii).
+    slow, fast = envelope.speeds_m_s[-2:]
+    measured_radii = [r for r in envelope.radii_m if (fast, 90.0, r) in envelope._table]
+    low, high = measured_radii[-2:] if len(measured_radii) > 1 else measured_radii * 2
+    between = envelope.corner(speed_m_s=(slow + fast) / 2, turn_deg=75.0,
+                              acceptance_radius_m=(low + high) / 2)  # fmt: skip
+    for radius in (low, high):
+        measured = envelope.corner(speed_m_s=fast, turn_deg=90.0, acceptance_radius_m=radius)
         assert between.outside_m >= measured.outside_m
         assert between.inside_m >= measured.inside_m
     assert between.worst_m >= max(between.outside_m, between.inside_m)
@@ -150,8 +160,8 @@ def test_lookup_is_the_measurement_on_the_grid_and_never_below_it_between(commit
     "corner, words",
     [
         ({"speed_m_s": 12.0, "turn_deg": 90.0, "acceptance_radius_m": 1.0}, "speed 12"),
-        ({"speed_m_s": 3.0, "turn_deg": 170.0, "acceptance_radius_m": 1.0}, "turn 170"),
-        ({"speed_m_s": 3.0, "turn_deg": 90.0, "acceptance_radius_m": 0.1}, "radius 0.1"),
+        ({"speed_m_s": 2.0, "turn_deg": 170.0, "acceptance_radius_m": 1.0}, "turn 170"),
+        ({"speed_m_s": 2.0, "turn_deg": 90.0, "acceptance_radius_m": 0.1}, "radius 0.1"),
         ({"speed_m_s": float("nan"), "turn_deg": 90.0, "acceptance_radius_m": 1.0}, "speed_m_s"),
     ],
 )
@@ -209,6 +219,26 @@ def test_hold_corners_are_looked_up_apart_from_flying_through(committed):
                                   entry["max_offset_next_leg_m"])  # fmt: skip
         # Flying through the same corner is a different measurement.
         assert envelope.hold_speeds_m_s
+
+
+def test_only_flights_below_the_load_limit_measure_the_firmware(committed):
+    # README "Tracking envelope on PX4 SITL": a SIH flight at a 1-minute load average of 2.5
+    # or more (or an unrecorded one) is kept in tests/data/tracks, listed with its reason, and
+    # used for no corner, stop or straight leg.
+    assert committed["load_limit_1m"] == 2.5
+    excluded = {e["track"] for e in committed["excluded_tracks"]}
+    for path in sorted(TRACKS.glob("px4_*.json")):
+        doc = json.loads(path.read_text())
+        load = doc.get("load_avg_1m_max")
+        if not path.name.startswith(("px4_turns_", "px4_hold_")):
+            continue
+        assert (path.name in excluded) == (load is None or load >= 2.5), path.name
+    used = {e["track"] for key in ("corners", "hold_corners", "straight_legs")
+            for e in committed[key]}  # fmt: skip
+    assert used and not used & excluded
+    assert all(e["load_avg_1m_max"] < 2.5 for e in committed["corners"] + committed["hold_corners"])
+    # The excluded tracks are still there, to be looked at.
+    assert all((TRACKS / name).is_file() for name in excluded)
 
 
 def test_the_acceptance_radius_floor_excludes_every_radius_that_was_missed(committed):
