@@ -12,7 +12,9 @@ A profile holds, for PX4 (``"px4"``) and ArduPilot / ArduCopter (``"ardupilot"``
   (``tests/bridge/test_firmware_transcripts.py``);
 - protocol quirks seen on the real firmware (SITL): PX4 refuses ``MAV_CMD_DO_SET_MISSION_CURRENT``,
   ArduCopter answers ``MISSION_CLEAR_ALL`` for mission type 255 with MAV_MISSION_UNSUPPORTED, ...;
-- mode tables (custom mode numbers and names) and how a mission is started.
+- mode tables (custom mode numbers and names) and how a mission is started;
+- the parameters the tools and the loopback flight model use, with the SITL vehicle's boot
+  values, and how each firmware's parameter protocol answers (`ParamProtocol`).
 
 Nothing outside this module compares firmware names (``tests/test_layers.py`` checks it); code
 asks ``profile_of(name).<property>``.
@@ -52,8 +54,9 @@ import numpy as np
 from missions.errors import MissionValueError
 from missions.items import Command, MissionType
 
-__all__ = ["ARDUPILOT", "FIRMWARES", "PROFILES", "PX4", "STORAGE", "FirmwareProfile",
-           "by_autopilot", "profile_of", "stored_param"]
+__all__ = ["ARDUPILOT", "FIRMWARES", "PARAM_INT8", "PARAM_INT16", "PARAM_INT32", "PARAM_REAL32",
+           "PROFILES", "PX4", "STORAGE", "FirmwareProfile", "ParamProtocol", "by_autopilot",
+           "profile_of", "stored_param"]
 
 # how -> the storage in words, for a tolerated difference's reason.
 STORAGE = MappingProxyType({
@@ -129,6 +132,120 @@ _AP_RALLY = _frozen({Command.NAV_RALLY_POINT: {}})
 # DO_SET_ROI_LOCATION, on newer releases only).
 _AP_LOCATION = frozenset(
     {16, 17, 18, 19, 21, 22, 30, 31, 82, 84, 85, 92, 94, 179, 189, 191, 195, 201})
+
+
+# MAVLink MAV_PARAM_TYPE numbers of the parameters below.
+PARAM_INT8, PARAM_INT16, PARAM_INT32, PARAM_REAL32 = 2, 4, 6, 9
+
+
+@dataclass(frozen=True, kw_only=True)
+class ParamProtocol:
+    """The firmware's parameter service: its table and how it answers on the wire.
+
+    Read off PX4 ``src/modules/mavlink/mavlink_parameters.cpp`` and ArduPilot
+    ``libraries/GCS_MAVLink/GCS_Param.cpp`` / ``AP_Param.cpp``; the loopback vehicle's
+    parameter server (`mavlink_bridge.loopback.params`) follows it.
+
+    Attributes
+    ----------
+    defaults : mapping
+        Name -> (``MAV_PARAM_TYPE``, default at boot), in the firmware's index order (PX4:
+        by name; ArduPilot: its ``var_info`` order). Only the parameters this project's
+        tools and the loopback flight model use, with the SITL vehicle's boot values.
+    int_bytewise : bool
+        Integer parameters travel as their four bytes in ``param_value`` (PX4,
+        MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE); else as the number cast to float
+        (ArduPilot).
+    set_type_must_match : bool
+        A PARAM_SET whose ``param_type`` differs from the parameter's is ignored (PX4:
+        INT32 for integer, REAL32 for float parameters). ArduPilot converts the float.
+    list_starts_with_hash : bool
+        PARAM_REQUEST_LIST is answered with ``_HASH_CHECK`` (index -1, UINT32 CRC of names
+        and values) before the parameters (PX4).
+    echo_index_known : bool
+        The PARAM_VALUE after a PARAM_SET, or a read by name, carries the parameter's index
+        (PX4). ArduPilot sends -1 after a set and the requested index (-1 by name) to a read.
+    answers_broadcast : bool
+        Requests for target system 0 are answered (ArduPilot's routing); PX4 answers only
+        its own system id.
+    list_burst : int
+        Parameters sent per loop of the firmware's link while streaming a list (PX4 20 on
+        UDP; ArduPilot at most 5 without flow control).
+    sysid_param : str
+        The parameter that holds the vehicle's MAVLink system id.
+    capabilities : int
+        The parameter bits of ``AUTOPILOT_VERSION.capabilities`` (PARAM_FLOAT = 2,
+        PARAM_ENCODE_BYTEWISE = 16).
+    flight_model : mapping
+        Flight-model input -> (parameter, factor to SI units): cruise speed, acceptance
+        radius and horizontal acceleration (ArduCopter keeps them in cm, cm/s, cm/s/s).
+    """
+
+    defaults: Mapping[str, tuple[int, float]]
+    int_bytewise: bool
+    set_type_must_match: bool
+    list_starts_with_hash: bool
+    echo_index_known: bool
+    answers_broadcast: bool
+    list_burst: int
+    sysid_param: str
+    capabilities: int
+    flight_model: Mapping[str, tuple[str, float]]
+
+    def flight_model_values(self, values: Mapping[str, float]) -> dict[str, float]:
+        """The flight-model inputs (``cruise_speed_m_s``, ``acceptance_radius_m``,
+        ``max_accel_m_s2``) from parameter `values` (e.g. a vehicle's current ones)."""
+        return {role: float(values[name]) * factor
+                for role, (name, factor) in self.flight_model.items()}
+
+
+_I8, _I16, _I32, _F = PARAM_INT8, PARAM_INT16, PARAM_INT32, PARAM_REAL32
+
+# PX4 v1.15.2 SITL, SIH quadrotor: parameters.json defaults with what the boot scripts change
+# (rc.mc_defaults: MAV_TYPE 2, NAV_ACC_RAD 2, RTL_RETURN_ALT 30; init.d-posix/rcS:
+# COM_RC_IN_MODE 1, MAV_SYS_ID = instance + 1).
+_PX4_PARAMS = MappingProxyType(dict(sorted({
+    "COM_DISARM_LAND": (_F, 2.0), "COM_RC_IN_MODE": (_I32, 1), "MAV_SYS_ID": (_I32, 1),
+    "MAV_TYPE": (_I32, 2), "MIS_TAKEOFF_ALT": (_F, 2.5), "MIS_YAW_TMT": (_F, -1.0),
+    "MPC_ACC_HOR": (_F, 3.0), "MPC_ACC_HOR_MAX": (_F, 5.0), "MPC_JERK_AUTO": (_F, 4.0),
+    "MPC_LAND_SPEED": (_F, 0.7), "MPC_XY_CRUISE": (_F, 5.0), "MPC_XY_ERR_MAX": (_F, 2.0),
+    "MPC_XY_P": (_F, 0.95), "MPC_XY_TRAJ_P": (_F, 0.5), "MPC_XY_VEL_MAX": (_F, 12.0),
+    "MPC_XY_VEL_P_ACC": (_F, 1.8), "MPC_YAWRAUTO_MAX": (_F, 45.0),
+    "MPC_Z_VEL_MAX_DN": (_F, 1.5), "MPC_Z_VEL_MAX_UP": (_F, 3.0), "MPC_Z_V_AUTO_DN": (_F, 1.5),
+    "MPC_Z_V_AUTO_UP": (_F, 3.0), "NAV_ACC_RAD": (_F, 2.0), "NAV_DLL_ACT": (_I32, 0),
+    "NAV_MC_ALT_RAD": (_F, 0.8), "NAV_RCL_ACT": (_I32, 2), "RTL_RETURN_ALT": (_F, 30.0),
+}.items())))
+
+# ArduCopter 4.7.0-dev, in Copter::var_info order (Parameters.cpp; WPNAV_ = AC_WPNav,
+# MAV = GCS): defaults of config.h / AC_WPNav.cpp / GCS.cpp (SITL's copter.parm changes none).
+_AP_PARAMS = MappingProxyType({
+    "FORMAT_VERSION": (_I16, 120), "RTL_ALT": (_I32, 1500), "RTL_SPEED": (_I16, 0),
+    "RTL_ALT_FINAL": (_I16, 0), "WP_YAW_BEHAVIOR": (_I8, 2), "LAND_SPEED": (_I16, 50),
+    "PILOT_SPEED_UP": (_I16, 250), "DISARM_DELAY": (_I8, 10), "ANGLE_MAX": (_I16, 3000),
+    "WPNAV_SPEED": (_F, 1000.0), "WPNAV_RADIUS": (_F, 200.0), "WPNAV_SPEED_UP": (_F, 250.0),
+    "WPNAV_SPEED_DN": (_F, 150.0), "WPNAV_ACCEL": (_F, 250.0), "WPNAV_ACCEL_Z": (_F, 100.0),
+    "WPNAV_RFND_USE": (_I8, 1), "WPNAV_JERK": (_F, 1.0), "WPNAV_TER_MARGIN": (_F, 10.0),
+    "WPNAV_ACCEL_C": (_F, 0.0), "MAV_SYSID": (_I16, 1), "MAV_GCS_SYSID": (_I16, 255),
+})
+
+PX4_PARAMS = ParamProtocol(
+    defaults=_PX4_PARAMS, int_bytewise=True, set_type_must_match=True,
+    list_starts_with_hash=True, echo_index_known=True, answers_broadcast=False, list_burst=20,
+    sysid_param="MAV_SYS_ID",
+    capabilities=2 | 16,
+    flight_model=MappingProxyType({"cruise_speed_m_s": ("MPC_XY_CRUISE", 1.0),
+                                   "acceptance_radius_m": ("NAV_ACC_RAD", 1.0),
+                                   "max_accel_m_s2": ("MPC_ACC_HOR", 1.0)}),
+)
+ARDUPILOT_PARAMS = ParamProtocol(
+    defaults=_AP_PARAMS, int_bytewise=False, set_type_must_match=False,
+    list_starts_with_hash=False, echo_index_known=False, answers_broadcast=True, list_burst=5,
+    sysid_param="MAV_SYSID",
+    capabilities=2,
+    flight_model=MappingProxyType({"cruise_speed_m_s": ("WPNAV_SPEED", 0.01),
+                                   "acceptance_radius_m": ("WPNAV_RADIUS", 0.01),
+                                   "max_accel_m_s2": ("WPNAV_ACCEL", 0.01)}),
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -211,6 +328,8 @@ class FirmwareProfile:
         ``guided`` = 4, ``auto`` = 3).
     firmware_version : int
         ``AUTOPILOT_VERSION.flight_sw_version`` the loopback vehicle reports.
+    params : ParamProtocol
+        The parameter table and how the parameter protocol answers.
     """
 
     name: str
@@ -242,6 +361,7 @@ class FirmwareProfile:
     modes: Mapping[str, str]
     custom_modes: Mapping[str, int]
     firmware_version: int
+    params: ParamProtocol
 
     @property
     def first_real_seq(self) -> int:
@@ -305,6 +425,7 @@ PX4 = FirmwareProfile(
                             "rtl": "AUTO.RTL", "land": "AUTO.LAND"}),
     custom_modes=MappingProxyType({}),
     firmware_version=(1 << 24) | (15 << 16),
+    params=PX4_PARAMS,
 )
 
 ARDUPILOT = FirmwareProfile(
@@ -342,6 +463,7 @@ ARDUPILOT = FirmwareProfile(
                             "land": "LAND"}),
     custom_modes=MappingProxyType({"guided": 4, "auto": 3}),
     firmware_version=(4 << 24) | (6 << 16),
+    params=ARDUPILOT_PARAMS,
 )
 
 PROFILES: Mapping[str, FirmwareProfile] = MappingProxyType({p.name: p for p in (PX4, ARDUPILOT)})

@@ -1,7 +1,8 @@
 """A loopback autopilot: a PX4- or ArduPilot-like vehicle on a real 127.0.0.1 socket.
 
 It speaks the vehicle side of the MAVLink mission protocol exactly as the profile's firmware
-does (see `mavlink_bridge.loopback.transfer`), sends HEARTBEATs, answers commands, signs and
+does (see `mavlink_bridge.loopback.transfer`) and its parameter protocol over the firmware's
+parameter table (`mavlink_bridge.loopback.params`), sends HEARTBEATs, answers commands, signs and
 checks signatures, and hands everything that is not the mission protocol to a pluggable
 `~mavlink_bridge.loopback.vehicle.VehicleModel`. Ground stations, MAVSDK, QGroundControl and
 MAVProxy can all connect to it, so uploads are tested without hardware::
@@ -33,6 +34,7 @@ from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.errors import BridgeValueError, SigningError
 from mavlink_bridge.loopback._process import run_until_signalled
 from mavlink_bridge.loopback.link import LinkCounters, PacketGate, signing_timestamp_now
+from mavlink_bridge.loopback.params import PARAM_MESSAGES, ParameterServer
 from mavlink_bridge.loopback.storage import (
     ardupilot_firmware_readback,
     px4_firmware_readback,
@@ -165,6 +167,12 @@ class LoopbackAutopilot:
         and answers in the ``_INT`` frames; ArduCopter keeps only what its 15-byte commands
         hold (integer hold time, centimetre altitudes, ...). Use it to prove a GCS's
         verification tolerates real vehicles.
+    params : mapping, optional
+        Parameter values at boot instead of the firmware defaults of
+        ``missions.firmware.profile_of(profile).params`` (like SITL's ``--defaults`` file);
+        the system id parameter always holds `system_id`. Unknown names raise
+        `BridgeValueError`. Ground stations read and change them with the MAVLink parameter
+        protocol; `params` (the property) returns the current values.
     """
 
     def __init__(
@@ -186,6 +194,7 @@ class LoopbackAutopilot:
         udp_peers: str = "last",
         peer_timeout_s: float = 10.0,
         readback: str = "documented",
+        params: Mapping[str, float] | None = None,
     ) -> None:
         if readback not in ("documented", "firmware"):
             raise BridgeValueError(f"readback must be 'documented' or 'firmware', got {readback!r}")
@@ -240,6 +249,10 @@ class LoopbackAutopilot:
             self._mav.signing.link_id = link_id
             self._mav.signing.timestamp = signing_timestamp_now()
         self._gate = PacketGate(signing_key=self._signing_key, own_signing=self._mav.signing)
+        self._params = ParameterServer(
+            self._firmware.params, send=self._send, system_id=system_id,
+            component_id=component_id, overrides=params,
+        )  # fmt: skip
 
         self._sock: socket.socket | None = None
         self._conn: socket.socket | None = None  # TCP client
@@ -281,6 +294,12 @@ class LoopbackAutopilot:
     def stored(self, mission_type: int = 0) -> tuple[MissionItem, ...]:
         """The items of `mission_type` the vehicle holds now (0 mission, 1 fence, 2 rally)."""
         return self._store.stored(mission_type)
+
+    @property
+    def params(self) -> dict[str, int | float]:
+        """The vehicle's parameters now, by name (a copy: ints for integer parameters,
+        floats as float32 holds them). Ground stations change them with PARAM_SET."""
+        return self._params.values()
 
     def counters(self) -> LinkCounters:
         """Received / rejected packet counters."""
@@ -377,6 +396,7 @@ class LoopbackAutopilot:
                     self._receive(sock)
                 now = self._clock()
                 self._mission_server.update(now)
+                self._params.update(now)
                 if now >= next_heartbeat:
                     next_heartbeat = max(next_heartbeat + self._heartbeat_period, now)
                     self._send_heartbeat()
@@ -505,7 +525,7 @@ class LoopbackAutopilot:
         version = self._firmware.firmware_version
         self._send(
             mavlink.MAVLink_autopilot_version_message(
-                _CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+                _CAPABILITIES | self._firmware.params.capabilities, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
                 0x4C4F4F50_00000000 | self.system_id,  # "LOOP": a recognisable uid
             )
         )  # fmt: skip
@@ -539,6 +559,8 @@ class LoopbackAutopilot:
                     _CMD_DO_SET_MODE,
                     mavlink.MAV_RESULT_UNSUPPORTED if result is None else result,
                 )
+        elif kind in PARAM_MESSAGES:
+            self._params.handle(message, self._clock())
         else:
             self._mission_server.handle(message, self._clock())
 
@@ -627,7 +649,18 @@ def main(argv: list[str] | None = None) -> int:
         "--signing-key", default=None, help="64 hex digits, or a file holding the key"
     )
     parser.add_argument("--not-ready-s", type=float, default=0.0)
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a parameter's value at boot instead of the firmware default")
     args = parser.parse_args(argv)
+    params: dict[str, float] = {}
+    for text in args.param:
+        name, sep, value = text.partition("=")
+        try:
+            params[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name.strip():
+            parser.error(f"--param must be NAME=VALUE, got {text!r}")
     try:
         key = load_key(args.signing_key) if args.signing_key else None
     except SigningError as exc:
@@ -640,6 +673,7 @@ def main(argv: list[str] | None = None) -> int:
         capacity=args.capacity,
         signing_key=key,
         not_ready_s=args.not_ready_s,
+        params=params,
     )
     return run_until_signalled(autopilot, f"listening {args.profile} " + "{service.address}")
 
