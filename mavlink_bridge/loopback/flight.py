@@ -80,6 +80,9 @@ _CMD_MISSION_START = 300
 _CMD_DO_SET_MODE = 176
 _CMD_NAV_RTL = 20
 _CMD_NAV_LAND = 21
+_CMD_NAV_TAKEOFF = 22
+# ArduCopter modes whose Mode::has_user_takeoff is true (of the modes modelled here).
+_ARDUCOPTER_USER_TAKEOFF_MODES = ("GUIDED", "LOITER")
 _ARM_FORCE_MAGIC = 21196  # param2 that forces a disarm in the air, as PX4 and ArduPilot use
 _RESULT_ACCEPTED = 0
 _RESULT_TEMPORARILY_REJECTED = 1
@@ -304,6 +307,8 @@ class FlightSimulator:
             return self._begin_rtl()
         if command == _CMD_NAV_LAND:
             return self._begin_land()
+        if command == _CMD_NAV_TAKEOFF and not self._fw.takes_off_in_auto:
+            return self._user_takeoff(p[6])
         return None
 
     def on_set_mode(self, base_mode: int, custom_mode: int, missions: MissionStore) -> int | None:
@@ -514,6 +519,21 @@ class FlightSimulator:
             kind="loiter", seq=-1, east=e, north=n, up=u, radius=0.0, hold_s=0.0,
             from_east=e, from_north=n,
         ) if u > 0.05 else None
+
+    def _user_takeoff(self, alt_m: float) -> int:
+        """ArduCopter's MAV_CMD_NAV_TAKEOFF outside AUTO (``Mode::do_user_takeoff``): armed, on
+        the ground, in a mode with user takeoff (GUIDED) and a height above the current one;
+        else MAV_RESULT_FAILED. It climbs over the current position and holds there."""
+        if (not self._armed or not self.landed or not math.isfinite(alt_m)
+                or self._mode_name not in _ARDUCOPTER_USER_TAKEOFF_MODES
+                or alt_m <= self._pos[2]):
+            return _RESULT_FAILED
+        e, n, _ = self._pos
+        self._target = NavTarget(
+            kind="loiter", seq=-1, east=e, north=n, up=float(alt_m), radius=0.0, hold_s=0.0,
+            from_east=e, from_north=n,
+        )
+        return _RESULT_ACCEPTED
 
     def _begin_rtl(self) -> int:
         if not self._armed or self.landed:
