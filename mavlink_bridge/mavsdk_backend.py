@@ -9,11 +9,19 @@ users who already run MAVSDK. Optional: needs ``pip install jps-mission-planner[
 
 MAVSDK insists on exactly one mission item with ``current = 1``; `upload` marks the first item
 (PX4: the first real item; ArduPilot: the home placeholder, which ArduPilot ignores anyway).
+
+An upload replaces the whole plan, as QGroundControl's does: a geofence or rally part the plan
+leaves empty is cleared on the vehicle (MAVSDK refuses to upload an empty list). The fence is
+cleared with MAVSDK's ``Geofence.clear_geofence``; MAVSDK has no rally-point clear, so rally
+points are cleared with MISSION_CLEAR_ALL (mission type 2) sent through MAVSDK's
+``MavlinkDirect`` plugin, and its MISSION_ACK is awaited.
 """
 
 from __future__ import annotations
 
+import json
 import re
+import threading
 import time
 from dataclasses import dataclass, replace
 
@@ -76,13 +84,22 @@ class MavsdkUploadResult:
     seconds: float = 0.0
 
 
+# GeofenceResult (clear_geofence) -> the MissionRawResult code meaning the same.
+_GEOFENCE_AS_RAW = {2: 1, 3: 3, 4: 4, 5: 5, 6: 1, 7: 12}
+# MISSION_CLEAR_ALL for rally points through MavlinkDirect: seconds per try, tries (as MAVSDK's
+# own ClearWorkItem retries).
+_CLEAR_TIMEOUT_S, _CLEAR_TRIES = 1.5, 4
+
+
 # MissionRawResult -> our error. Codes from mavsdk.plugins.mission_raw.MissionRawResult.
 _TIMEOUT, _NO_SYSTEM, _TOO_MANY, _DENIED, _CANCELLED, _INVALID_SEQ = 5, 12, 3, 13, 9, 15
 _UNSUPPORTED, _BUSY, _PROTOCOL = 7, 4, 17
 
 
-def _as_bridge_error(exc, operation: str, mission_type: int) -> BridgeError:
-    code = int(getattr(exc, "result", 0))
+def _as_bridge_error(exc, operation: str, mission_type: int,
+                     code: int | None = None) -> BridgeError:
+    """`exc` (a MAVSDK error) as ours; `code`: its MissionRawResult code if `exc` is not one."""
+    code = int(getattr(exc, "result", 0)) if code is None else code
     text = f"MAVSDK {operation} failed: {getattr(exc, 'result', exc)!s}"
     if code == _TIMEOUT:
         return TransferTimeout(
@@ -120,11 +137,15 @@ class MavsdkMissionClient:
         try:
             from mavsdk import ComponentType, Configuration, Mavsdk
             from mavsdk.plugins.mission_raw import MissionItem as RawItem
+            from mavsdk.plugins.geofence import Geofence, GeofenceError
+            from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
             from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
         except ImportError as exc:  # optional dependency
             raise LinkError("MAVSDK backend needs 'pip install mavsdk'", url=url) from exc
         self._raw_item = RawItem
         self._raw_error = MissionRawError
+        self._geofence_error = GeofenceError
+        self._direct_message = MavlinkMessage
         self.url = url
         self._sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         result = self._sdk.add_any_connection(mavsdk_url(url))
@@ -140,6 +161,9 @@ class MavsdkMissionClient:
                 timeout_s=discovery_timeout_s,
             )
         self._mission_raw = MissionRaw(system)
+        self._geofence = Geofence(system)
+        self._direct = MavlinkDirect(system)
+        self._system_id = int(system.get_system_id())
 
     def close(self) -> None:
         """Release the MAVSDK instance (idempotent)."""
@@ -194,8 +218,65 @@ class MavsdkMissionClient:
         }[MissionType(mission_type)]
         return tuple(self._from_raw(r) for r in self._call("download", mission_type, fn))
 
+    def clear(self, mission_type: int) -> None:
+        """Remove every geofence (1) or rally (2) item from the vehicle.
+
+        Raises
+        ------
+        TransferTimeout
+            No MISSION_ACK (rally) or MAVSDK timed out (fence).
+        MissionRejected, MissionProtocolError, LinkError
+        """
+        if mission_type == MissionType.FENCE:
+            try:
+                self._geofence.clear_geofence()
+            except self._geofence_error as exc:
+                code = _GEOFENCE_AS_RAW.get(int(getattr(exc, "result", 0)), 1)
+                raise _as_bridge_error(exc, "clear", mission_type, code) from exc
+        elif mission_type == MissionType.RALLY:
+            self._clear_by_message(int(mission_type))
+        else:
+            raise BridgeValueError(f"clear takes mission type 1 or 2, got {mission_type!r}")
+
+    def _clear_by_message(self, mission_type: int) -> None:
+        acks: list[dict] = []
+        arrived = threading.Event()
+
+        def on_ack(message, _user_data) -> None:
+            fields = json.loads(message.fields_json)
+            if fields.get("mission_type") == mission_type and message.system_id in (
+                0, self._system_id,
+            ):
+                acks.append(fields)
+                arrived.set()
+
+        request = self._direct_message(
+            message_name="MISSION_CLEAR_ALL", system_id=0, component_id=0,
+            target_system_id=self._system_id, target_component_id=1,
+            fields_json=json.dumps({"target_system": self._system_id, "target_component": 1,
+                                    "mission_type": mission_type}),
+        )  # fmt: skip
+        handle = self._direct.subscribe_message("MISSION_ACK", on_ack)
+        try:
+            for _ in range(_CLEAR_TRIES):
+                self._direct.send_message(request)
+                if arrived.wait(_CLEAR_TIMEOUT_S):
+                    break
+        finally:
+            self._direct.unsubscribe_message(handle)
+        if not acks:
+            raise TransferTimeout(
+                f"no MISSION_ACK to MISSION_CLEAR_ALL (type {mission_type}) after "
+                f"{_CLEAR_TRIES} tries", operation="clear", step="MISSION_ACK",
+                mission_type=mission_type, retries=_CLEAR_TRIES - 1,
+            )  # fmt: skip
+        if acks[0].get("type", 0) != 0:
+            raise mission_error_for(int(acks[0]["type"]), operation="clear",
+                                    mission_type=mission_type)
+
     def upload(self, mission: Mission, *, firmware: str, verify: bool = True) -> MavsdkUploadResult:
-        """Upload mission, fence and rally items (those present); optionally read them back.
+        """Upload the plan: mission, fence and rally, replacing all three; optionally read
+        them back. A fence or rally part the plan leaves empty is cleared on the vehicle.
 
         Raises
         ------
@@ -217,8 +298,9 @@ class MavsdkMissionClient:
         comparisons = []
         for mission_type, part, upload in parts:
             if not part and mission_type != MissionType.MISSION:
-                continue
-            self._call("upload", mission_type, upload, [self._to_raw(i) for i in part])
+                self.clear(mission_type)  # QGroundControl's whole-plan replace
+            else:
+                self._call("upload", mission_type, upload, [self._to_raw(i) for i in part])
             if verify:
                 read = self.download(mission_type)
                 comparisons.append(

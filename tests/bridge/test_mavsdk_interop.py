@@ -135,9 +135,11 @@ def test_mavsdk_backend_uploads_and_verifies_a_plan(vehicle):
     plan = Mission(items=items, fence=fence, firmware="px4", planned_home=HOME)
     with MavsdkMissionClient(vehicle.address) as client:
         result = client.upload(plan, firmware=vehicle.profile)
-        assert result.verified and len(result.comparisons) == 2
+        # Mission, fence and the (empty, so cleared) rally part, each read back.
+        assert result.verified and len(result.comparisons) == 3
         assert all(not c.mismatches for c in result.comparisons)
         assert client.download(1) == tuple(vehicle.stored(1))
+        assert vehicle.stored(2) == ()
     stored = vehicle.stored(0)
     assert len(stored) == len(plan.for_firmware(vehicle.profile).items)
     assert [i.x for i in stored[-len(items) :]] == [i.x for i in items]
@@ -181,3 +183,47 @@ def test_every_mavsdk_failure_code_becomes_one_typed_bridge_error(code):
     assert isinstance(error, expected)
     if not isinstance(error, LinkError):
         assert (error.operation, error.mission_type) == ("upload", 1)
+
+
+def test_mavsdk_backend_upload_of_a_plan_without_fence_and_rally_clears_them(vehicle, tmp_path):
+    """QGroundControl's rule for a .plan upload: the whole plan is replaced, so the types the
+    file leaves empty are cleared on the vehicle, not kept from the previous upload."""
+    from mavlink_bridge.mavsdk_backend import MavsdkMissionClient
+    from missions.formats import read_mission, write_mission
+
+    items = tuple(replace(i, current=0) for i in waypoints(6))
+    full = Mission(items=items, fence=tuple(fence_polygon(4)), rally=tuple(rally_points(2)),
+                   firmware="px4", planned_home=HOME)
+    path = tmp_path / "mission_only.plan"
+    write_mission(replace(full, fence=(), rally=()), path)
+    mission_only = read_mission(path)
+    assert mission_only.fence == () and mission_only.rally == ()
+    with MavsdkMissionClient(vehicle.address) as client:
+        client.upload(full, firmware=vehicle.profile)
+        assert len(vehicle.stored(1)) == 4 and len(vehicle.stored(2)) == 2
+        result = client.upload(mission_only, firmware=vehicle.profile)
+        # Each part was read back: the fence and rally downloads are empty now.
+        assert [len(c.mismatches) for c in result.comparisons] == [0, 0, 0]
+        assert client.download(1) == () and client.download(2) == ()
+    assert vehicle.stored(1) == () and vehicle.stored(2) == ()
+    assert len(vehicle.stored(0)) == len(full.for_firmware(vehicle.profile).items)
+    # Nothing else was touched: a download by our own bridge agrees.
+    with connect(vehicle.address, heartbeat_timeout_s=5) as link:
+        read = download_mission(link, (0, 1, 2)).mission
+    assert read.fence == () and read.rally == () and len(read.real_items) == len(items)
+
+
+@pytest.mark.parametrize("code", [2, 3, 4, 5, 6, 7, 0], ids=lambda c: f"GeofenceResult{c}")
+def test_every_mavsdk_geofence_clear_failure_becomes_one_typed_bridge_error(code):
+    from mavsdk.plugins.geofence import GeofenceError, GeofenceResult
+
+    from mavlink_bridge.errors import BridgeError, LinkError, TransferTimeout
+    from mavlink_bridge.mavsdk_backend import _GEOFENCE_AS_RAW, _as_bridge_error
+
+    failure = GeofenceError(GeofenceResult(code), "clear_geofence()")
+    error = _as_bridge_error(failure, "clear", 1, _GEOFENCE_AS_RAW.get(code, 1))
+    assert isinstance(error, BridgeError) and "clear" in str(error)
+    expected = {5: TransferTimeout, 7: LinkError}.get(code, BridgeError)
+    assert isinstance(error, expected)
+    if not isinstance(error, LinkError):
+        assert (error.operation, error.mission_type) == ("clear", 1)
