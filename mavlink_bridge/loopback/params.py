@@ -17,8 +17,10 @@ from the profile's `missions.firmware.ParamProtocol`; what follows is read off P
   does (+-0.01, clamped to the integer type, truncated) and answers integers cast to float.
 - The PARAM_VALUE echo: PX4 carries the parameter's index, ArduPilot -1 after a set and the
   requested index (-1 when asked by name) after a read. PX4 also resends every changed,
-  not yet saved parameter about 5 ms after the change (``send_untransmitted``; its autosave
-  runs 300 ms later).
+  unsaved parameter soon after a change (``send_untransmitted``, 5 ms after the
+  parameter_update; 11-20 ms in the recorded v1.15.2 SITL session). That SITL kept the
+  parameters "unsaved" for the whole session (the source's autosave 300 ms later would clear
+  them; it did not), so every later change resends all of them: so does the loopback.
 - PARAM_REQUEST_LIST: PX4 first sends ``_HASH_CHECK`` (index -1, UINT32, a CRC-32 of the
   names and values), then the parameters in name order, 20 per loop; a second request while
   one runs restarts at index 0 without the hash, and PARAM_SET ``_HASH_CHECK`` stops it.
@@ -52,8 +54,7 @@ _INT_RANGES = {
 }
 _HASH_NAME = "_HASH_CHECK"
 _MAV_PARAM_TYPE_UINT32 = 5
-_PX4_RESEND_AFTER_S = 0.005  # send_untransmitted: 5 ms after the parameter_update
-_PX4_AUTOSAVE_AFTER_S = 0.3  # ParamAutosave::request: saved (no longer "unsaved") 300 ms later
+_PX4_RESEND_AFTER_S = 0.015  # send_untransmitted: recorded 11 and 20 ms after the change
 _MASK32 = 0xFFFFFFFF
 _FLT_EPSILON = 1.1920928955078125e-07
 
@@ -174,9 +175,8 @@ class ParameterServer:
                     f"unknown parameter {name!r} (this vehicle has {', '.join(self._names)})")
             self._values[name] = _checked(name, self._types[name], value)
         self._list_next: int | None = None  # next index to stream; -1: the PX4 hash first
-        self._unsaved: set[str] = set()  # PX4: changed, resent once, saved 300 ms later
+        self._unsaved: set[str] = set()  # PX4: changed since boot, resent after each change
         self._resend_at: float | None = None
-        self._saved_at: float | None = None
 
     # -- the store ------------------------------------------------------------------------------
 
@@ -216,9 +216,6 @@ class ParameterServer:
             for name in self._names:
                 if name in self._unsaved:
                     self._send_value(name, self._index[name])
-        if self._saved_at is not None and now_s >= self._saved_at:
-            self._saved_at = None
-            self._unsaved.clear()
         for _ in range(self._protocol.list_burst):
             if self._list_next is None:
                 break
@@ -280,7 +277,6 @@ class ParameterServer:
             if changed:
                 self._unsaved.add(name)
                 self._resend_at = now_s + _PX4_RESEND_AFTER_S
-                self._saved_at = now_s + _PX4_AUTOSAVE_AFTER_S
         else:
             self._send_value(name, -1)
 

@@ -13,8 +13,10 @@ from __future__ import annotations
 import math
 import struct
 import time
+from pathlib import Path
 
 import pytest
+from transcript import Transcript
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.errors import BridgeValueError
@@ -24,6 +26,7 @@ from missions.firmware import profile_of
 
 INT32, REAL32, UINT32 = 6, 9, 5
 NO_INDEX = 65535  # param_index -1 on the wire (uint16)
+TRANSCRIPTS = Path(__file__).parents[1] / "data" / "transcripts"
 
 
 def _int_bytewise(value: float) -> int:
@@ -262,3 +265,60 @@ def test_boot_values_replace_the_defaults_and_bad_ones_are_refused():
         LoopbackAutopilot("px4", params={"NAV_DLL_ACT": 1.5})
     with pytest.raises(BridgeValueError, match="finite"):
         LoopbackAutopilot("px4", params={"NAV_ACC_RAD": math.nan})
+
+
+def _wire(message):
+    """`message` as the vehicle receives it: packed by a ground station and parsed back."""
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    return mavlink.MAVLink(None).decode(bytearray(message.pack(gcs)))
+
+
+def _request(msg: dict):
+    if msg["mavpackettype"] == "PARAM_SET":
+        return mavlink.MAVLink_param_set_message(
+            msg["target_system"], msg["target_component"], msg["param_id"].encode(),
+            msg["param_value"], msg["param_type"])  # fmt: skip
+    return mavlink.MAVLink_param_request_read_message(
+        msg["target_system"], msg["target_component"], msg["param_id"].encode(),
+        msg["param_index"])  # fmt: skip
+
+
+def _answer(param_id: str, param_type: int, param_index: int, value: float) -> tuple:
+    # The four value bytes as sent (bytewise ints stay exact); an index only as "none" or
+    # "some", since the real tables are larger (PX4 898, ArduCopter 1349 parameters).
+    raw = None if param_id == "_HASH_CHECK" else struct.pack("<f", value)
+    return (param_id, param_type, param_index == NO_INDEX, raw)
+
+
+@pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
+def test_the_loopback_answers_the_recorded_param_session_as_the_real_firmware_did(firmware):
+    """Every PARAM_REQUEST_READ / PARAM_SET our ground station sent to the real SITL (tests/sitl
+    test_sitl_params.py, recorded) goes to the loopback's parameter server at its recorded time;
+    its PARAM_VALUE answers must be the ones the firmware sent before the next request: the
+    same parameters, types, values (defaults included), "no index" flags, resends and
+    silences. Parameters outside the loopback's table (ArduCopter's boot-time sends of
+    calibration values) are left out."""
+    transcript = Transcript.load(TRANSCRIPTS / f"{firmware}_params.jsonl")
+    system, component = transcript.header["vehicle"]
+    protocol = profile_of(firmware).params
+    sent: list = []
+    server = ParameterServer(protocol, send=sent.append, system_id=system,
+                             component_id=component)
+    known = set(protocol.defaults) | {"_HASH_CHECK"}
+    entries = transcript.entries
+    requests = [e for e in entries if e.direction == "gcs" and e.type.startswith("PARAM_")]
+    assert len(requests) == 10
+    for n, request in enumerate(requests):
+        until = requests[n + 1].t if n + 1 < len(requests) else math.inf
+        recorded = [
+            _answer(m["param_id"], m["param_type"], m["param_index"], m["param_value"])
+            for e in entries
+            if e.direction == "vehicle" and e.type == "PARAM_VALUE" and request.t <= e.t < until
+            and (m := e.msg)["param_id"] in known
+        ]
+        sent.clear()
+        server.handle(_wire(_request(request.msg)), request.t)
+        for step in (0.0, 0.05, 1.0):
+            server.update(request.t + step)
+        ours = [_answer(m.param_id, m.param_type, m.param_index, m.param_value) for m in sent]
+        assert ours == recorded, (n, request.msg)

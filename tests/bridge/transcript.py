@@ -15,7 +15,8 @@ NaN floats are written as JSON's non-standard ``NaN`` (Python's `json` reads the
 Telemetry streamed by the vehicle that the mission protocol never answers with (ATTITUDE,
 GLOBAL_POSITION_INT, SYS_STATUS, ...) is counted in ``omitted`` instead of stored, which keeps a
 PX4 session (about 300 such messages a second) small; everything the GCS sent and every
-HEARTBEAT, MISSION_*, COMMAND_*, STATUSTEXT and HOME_POSITION is kept.
+HEARTBEAT, MISSION_*, COMMAND_*, STATUSTEXT, HOME_POSITION and PARAM_VALUE is kept (sessions
+recorded before PARAM_VALUE was kept count it in ``omitted``).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from pathlib import Path
 FORMAT = "mavlink-transcript/1"
 
 KEPT_PREFIXES = ("MISSION_", "COMMAND_")
-KEPT_TYPES = frozenset({"HEARTBEAT", "STATUSTEXT", "HOME_POSITION", "SETUP_SIGNING"})
+KEPT_TYPES = frozenset({"HEARTBEAT", "STATUSTEXT", "HOME_POSITION", "SETUP_SIGNING",
+                        "PARAM_VALUE"})
 
 
 def kept(message_type: str) -> bool:
