@@ -136,9 +136,9 @@ class MavsdkMissionClient:
     def __init__(self, url: str, *, discovery_timeout_s: float = 10.0) -> None:
         try:
             from mavsdk import ComponentType, Configuration, Mavsdk
-            from mavsdk.plugins.mission_raw import MissionItem as RawItem
             from mavsdk.plugins.geofence import Geofence, GeofenceError
             from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
+            from mavsdk.plugins.mission_raw import MissionItem as RawItem
             from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
         except ImportError as exc:  # optional dependency
             raise LinkError("MAVSDK backend needs 'pip install mavsdk'", url=url) from exc

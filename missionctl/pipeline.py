@@ -19,8 +19,9 @@ implementation lives in four private modules, one per subcommand family.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from missions._lazy import lazy_exports
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
     from missionctl._demo import DemoReport, run_demo
@@ -44,20 +45,20 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
 # Imported on first use (PEP 562): ``missionctl plan`` needs `_plan_files` only, and the other
 # three modules bring pymavlink, the link and the loopback autopilot with them.
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "_demo": ("DemoReport", "run_demo"),
-    "_flight_check": ("TrajectoryClearance", "trajectory_clearance"),
-    "_fly": ("FlyReport", "fly_scenario"),
-    "_plan_files": (
+    "missionctl._demo": ("DemoReport", "run_demo"),
+    "missionctl._flight_check": ("TrajectoryClearance", "trajectory_clearance"),
+    "missionctl._fly": ("FlyReport", "fly_scenario"),
+    "missionctl._plan_files": (
         "ModeComparison",
         "PlanResult",
         "compare_mode",
         "plan_scenario",
         "scenario_from_options",
     ),
-    "_sim_vehicle": ("SimulatorOptions", "run_simulator", "split_listen"),
-    "_transfers": ("TransferReport", "clear_vehicle", "download_to_file", "upload_file"),
+    "missionctl._sim_vehicle": ("SimulatorOptions", "run_simulator", "split_listen"),
+    "missionctl._transfers": ("TransferReport", "clear_vehicle", "download_to_file",
+                              "upload_file"),
 }
-_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = [
     "DemoReport",
@@ -80,15 +81,4 @@ __all__ = [
     "upload_file",
 ]
 
-
-def __getattr__(name: str):
-    module = _MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"missionctl.{module}"), name)
-    globals()[name] = value  # later lookups are plain module attributes
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -16,8 +16,9 @@ Names are imported on first use (PEP 562), as in `mavlink_bridge`.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from missions._lazy import lazy_exports
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
     from mavlink_bridge.loopback.autopilot import LinkCounters, LoopbackAutopilot, VehicleTimings
@@ -31,12 +32,12 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and IDEs
     )
 
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "autopilot": ("LinkCounters", "LoopbackAutopilot", "VehicleTimings"),
-    "flight": ("FlightParams", "FlightSimulator"),
-    "relay": ("FaultSpec", "FaultyRelay", "RelayCounters"),
-    "vehicle": ("HeartbeatState", "MissionStore", "StationaryVehicle", "VehicleModel"),
+    f"{__name__}.autopilot": ("LinkCounters", "LoopbackAutopilot", "VehicleTimings"),
+    f"{__name__}.flight": ("FlightParams", "FlightSimulator"),
+    f"{__name__}.relay": ("FaultSpec", "FaultyRelay", "RelayCounters"),
+    f"{__name__}.vehicle": ("HeartbeatState", "MissionStore", "StationaryVehicle",
+                            "VehicleModel"),
 }
-_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = [
     "FaultSpec",
@@ -53,15 +54,4 @@ __all__ = [
     "VehicleTimings",
 ]
 
-
-def __getattr__(name: str):
-    module = _MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value  # later lookups are plain module attributes
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -25,13 +25,13 @@ import argparse
 import math
 import select
 import socket
-import threading
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.errors import BridgeValueError, SigningError
+from mavlink_bridge.loopback._loop_thread import LoopThread
 from mavlink_bridge.loopback._process import run_until_signalled
 from mavlink_bridge.loopback.link import LinkCounters, PacketGate, signing_timestamp_now
 from mavlink_bridge.loopback.params import PARAM_MESSAGES, ParameterServer
@@ -259,10 +259,7 @@ class LoopbackAutopilot:
         self._conn_parser = None
         self._peer: tuple[str, int] | None = None
         self._server: Px4MissionServer | ArduPilotMissionServer | None = None
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
-        self._running = threading.Event()
-        self._error: BaseException | None = None
+        self._loop = LoopThread("LoopbackAutopilot")
         self._sent_current: int | None = None
         self._sent_home: tuple[float, float, float] | None = None
 
@@ -313,11 +310,11 @@ class LoopbackAutopilot:
     @property
     def error(self) -> BaseException | None:
         """An exception that stopped the loop thread (None while healthy)."""
-        return self._error
+        return self._loop.error
 
     def start(self) -> LoopbackAutopilot:
         """Bind the socket and start the loop thread. Returns self."""
-        if self._thread is not None:
+        if self._loop.started:
             raise RuntimeError("LoopbackAutopilot already started")
         if self._scheme == "udp":
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -356,20 +353,12 @@ class LoopbackAutopilot:
                     ardupilot_firmware_readback if self._firmware_readback else None
                 ),
             )
-        self._stop.clear()
-        self._thread = threading.Thread(
-            target=self._run, name=f"loopback-{self.profile}-{self.port}", daemon=True
-        )
-        self._thread.start()
-        self._running.wait(5.0)
+        self._loop.start(self._run, name=f"loopback-{self.profile}-{self.port}")
         return self
 
     def stop(self) -> None:
         """Stop the thread and close the sockets (idempotent)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(5.0)
-            self._thread = None
+        self._loop.stop()
         for sock in (self._conn, self._sock):
             if sock is not None:
                 sock.close()
@@ -385,36 +374,31 @@ class LoopbackAutopilot:
     # -- the loop -------------------------------------------------------------------------------
 
     def _run(self) -> None:
-        self._running.set()
         next_heartbeat = next_tick = next_home = self._clock()
         home_period = _HOME_STREAM_PERIOD_S[self.profile]
-        try:
-            while not self._stop.is_set():
-                readable = [s for s in (self._sock, self._conn) if s is not None]
-                ready, _, _ = select.select(readable, [], [], _LOOP_PERIOD_S)
-                for sock in ready:
-                    self._receive(sock)
-                now = self._clock()
-                self._mission_server.update(now)
-                self._params.update(now)
-                if now >= next_heartbeat:
-                    next_heartbeat = max(next_heartbeat + self._heartbeat_period, now)
-                    self._send_heartbeat()
-                    self._send_mission_current()
-                elif self._store.current_seq != self._sent_current:
-                    self._send_mission_current()
-                if home_period is not None and now >= next_home:
-                    next_home = max(next_home + home_period, now)
-                    self._send_home_position()
-                elif home_period is None and self._home_key() != self._sent_home:
-                    self._send_home_position()  # ArduPilot: when home is set or moves
-                if now >= next_tick:
-                    next_tick = max(next_tick + self._tick_period, now)
-                    for message in self._vehicle.tick(now, self._store) or ():
-                        self._send(message)
-        except Exception as exc:  # the thread must not die silently: keep it for the owner
-            self._error = exc
-            raise
+        while not self._loop.stopping.is_set():
+            readable = [s for s in (self._sock, self._conn) if s is not None]
+            ready, _, _ = select.select(readable, [], [], _LOOP_PERIOD_S)
+            for sock in ready:
+                self._receive(sock)
+            now = self._clock()
+            self._mission_server.update(now)
+            self._params.update(now)
+            if now >= next_heartbeat:
+                next_heartbeat = max(next_heartbeat + self._heartbeat_period, now)
+                self._send_heartbeat()
+                self._send_mission_current()
+            elif self._store.current_seq != self._sent_current:
+                self._send_mission_current()
+            if home_period is not None and now >= next_home:
+                next_home = max(next_home + home_period, now)
+                self._send_home_position()
+            elif home_period is None and self._home_key() != self._sent_home:
+                self._send_home_position()  # ArduPilot: when home is set or moves
+            if now >= next_tick:
+                next_tick = max(next_tick + self._tick_period, now)
+                for message in self._vehicle.tick(now, self._store) or ():
+                    self._send(message)
 
     def _receive(self, sock: socket.socket) -> None:
         if self._scheme == "udp":
@@ -525,7 +509,8 @@ class LoopbackAutopilot:
         version = self._firmware.firmware_version
         self._send(
             mavlink.MAVLink_autopilot_version_message(
-                _CAPABILITIES | self._firmware.params.capabilities, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+                _CAPABILITIES | self._firmware.params.capabilities, version, 0, 0, 0,
+                [0] * 8, [0] * 8, [0] * 8, 0, 0,
                 0x4C4F4F50_00000000 | self.system_id,  # "LOOP": a recognisable uid
             )
         )  # fmt: skip

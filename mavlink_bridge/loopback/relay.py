@@ -32,6 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 from mavlink_bridge.errors import BridgeValueError
+from mavlink_bridge.loopback._loop_thread import LoopThread
 from mavlink_bridge.loopback._process import run_until_signalled
 
 __all__ = ["FaultSpec", "FaultyRelay", "RelayCounters", "main"]
@@ -165,10 +166,13 @@ class FaultyRelay:
         self._vehicle_sock: socket.socket | None = None
         self._queue: list[tuple[float, int, str, bytes]] = []  # (due, order, direction, data)
         self._order = 0
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
+        self._loop = LoopThread("FaultyRelay")
         self._lock = threading.Lock()
-        self.error: BaseException | None = None
+
+    @property
+    def error(self) -> BaseException | None:
+        """An exception that stopped the relay thread (None while healthy)."""
+        return self._loop.error
 
     @property
     def port(self) -> int:
@@ -191,7 +195,7 @@ class FaultyRelay:
 
     def start(self) -> FaultyRelay:
         """Bind both sockets and start the relay thread. Returns self."""
-        if self._thread is not None:
+        if self._loop.started:
             raise RuntimeError("FaultyRelay already started")
         gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -208,17 +212,12 @@ class FaultyRelay:
             # relay's losses are meant to be the ones it chose.
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
         self._gcs_sock, self._vehicle_sock = gcs, vehicle
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=f"relay-{self.port}", daemon=True)
-        self._thread.start()
+        self._loop.start(self._run, name=f"relay-{self.port}")
         return self
 
     def stop(self) -> None:
         """Stop the thread, drop whatever is in flight, close the sockets (idempotent)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(5.0)
-            self._thread = None
+        self._loop.stop()
         for sock in (self._gcs_sock, self._vehicle_sock):
             if sock is not None:
                 sock.close()
@@ -235,16 +234,12 @@ class FaultyRelay:
     def _run(self) -> None:
         gcs, vehicle = self._gcs_sock, self._vehicle_sock
         assert gcs is not None and vehicle is not None  # bound by start() before the thread
-        try:
-            while not self._stop.is_set():
-                timeout = _LOOP_PERIOD_S if self._queue or self._holding() else 0.02
-                ready, _, _ = select.select([gcs, vehicle], [], [], timeout)
-                for sock in ready:
-                    self._drain(sock)
-                self._release_due()
-        except Exception as exc:  # keep the cause for the owner instead of dying silently
-            self.error = exc
-            raise
+        while not self._loop.stopping.is_set():
+            timeout = _LOOP_PERIOD_S if self._queue or self._holding() else 0.02
+            ready, _, _ = select.select([gcs, vehicle], [], [], timeout)
+            for sock in ready:
+                self._drain(sock)
+            self._release_due()
 
     def _holding(self) -> bool:
         return any(d.held is not None for d in self._dirs.values())
