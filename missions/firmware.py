@@ -165,6 +165,10 @@ class ParamProtocol:
     echo_index_known : bool
         The PARAM_VALUE after a PARAM_SET, or a read by name, carries the parameter's index
         (PX4). ArduPilot sends -1 after a set and the requested index (-1 by name) to a read.
+    resend_changed_after_s : float or None
+        PX4 sends every parameter changed since boot again this long after a PARAM_SET that
+        changes a value (``send_untransmitted``; 11-20 ms in the recorded v1.15.2 SITL
+        session, which kept them "unsaved" throughout). None: no resend (ArduPilot).
     answers_broadcast : bool
         Requests for target system 0 are answered (ArduPilot's routing); PX4 answers only
         its own system id.
@@ -186,6 +190,7 @@ class ParamProtocol:
     set_type_must_match: bool
     list_starts_with_hash: bool
     echo_index_known: bool
+    resend_changed_after_s: float | None
     answers_broadcast: bool
     list_burst: int
     sysid_param: str
@@ -230,7 +235,8 @@ _AP_PARAMS = MappingProxyType({
 
 PX4_PARAMS = ParamProtocol(
     defaults=_PX4_PARAMS, int_bytewise=True, set_type_must_match=True,
-    list_starts_with_hash=True, echo_index_known=True, answers_broadcast=False, list_burst=20,
+    list_starts_with_hash=True, echo_index_known=True, resend_changed_after_s=0.015,
+    answers_broadcast=False, list_burst=20,
     sysid_param="MAV_SYS_ID",
     capabilities=2 | 16,
     flight_model=MappingProxyType({"cruise_speed_m_s": ("MPC_XY_CRUISE", 1.0),
@@ -239,7 +245,8 @@ PX4_PARAMS = ParamProtocol(
 )
 ARDUPILOT_PARAMS = ParamProtocol(
     defaults=_AP_PARAMS, int_bytewise=False, set_type_must_match=False,
-    list_starts_with_hash=False, echo_index_known=False, answers_broadcast=True, list_burst=5,
+    list_starts_with_hash=False, echo_index_known=False, resend_changed_after_s=None,
+    answers_broadcast=True, list_burst=5,
     sysid_param="MAV_SYSID",
     capabilities=2,
     flight_model=MappingProxyType({"cruise_speed_m_s": ("WPNAV_SPEED", 0.01),

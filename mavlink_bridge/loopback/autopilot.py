@@ -650,16 +650,19 @@ def main(argv: list[str] | None = None) -> int:
         key = load_key(args.signing_key) if args.signing_key else None
     except SigningError as exc:
         parser.error(str(exc))
-    autopilot = LoopbackAutopilot(
-        args.profile,
-        args.listen,
-        system_id=args.sysid,
-        component_id=args.compid,
-        capacity=args.capacity,
-        signing_key=key,
-        not_ready_s=args.not_ready_s,
-        params=params,
-    )
+    try:
+        autopilot = LoopbackAutopilot(
+            args.profile,
+            args.listen,
+            system_id=args.sysid,
+            component_id=args.compid,
+            capacity=args.capacity,
+            signing_key=key,
+            not_ready_s=args.not_ready_s,
+            params=params,
+        )
+    except BridgeValueError as exc:
+        parser.error(str(exc))
     return run_until_signalled(autopilot, f"listening {args.profile} " + "{service.address}")
 
 

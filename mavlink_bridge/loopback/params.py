@@ -54,7 +54,6 @@ _INT_RANGES = {
 }
 _HASH_NAME = "_HASH_CHECK"
 _MAV_PARAM_TYPE_UINT32 = 5
-_PX4_RESEND_AFTER_S = 0.015  # send_untransmitted: recorded 11 and 20 ms after the change
 _MASK32 = 0xFFFFFFFF
 _FLT_EPSILON = 1.1920928955078125e-07
 
@@ -259,33 +258,30 @@ class ParameterServer:
         type_ = self._types.get(name)
         if type_ is None:
             return
-        if self._protocol.set_type_must_match:
+        # PX4: INT32 for an integer parameter, REAL32 for a float one, else dropped.
+        wanted = PARAM_INT32 if type_ in _INT_RANGES else PARAM_REAL32
+        if self._protocol.set_type_must_match and int(message.param_type) != wanted:
+            return
+        if self._protocol.int_bytewise:
             value = self._bytewise_value(message, type_)
-            if value is None:
-                return
         else:
             value = self._c_cast_value(float(message.param_value), type_)
-            if value is None:
-                return
+        if value is None:
+            return
         with self._lock:
             old = self._values[name]
             self._values[name] = value
-        # PX4 param_set_internal: an int changed if different, a float if by > FLT_EPSILON.
+        # param_set_internal (PX4): an int changed if different, a float if by > FLT_EPSILON.
         changed = old != value if type_ in _INT_RANGES else abs(old - value) > _FLT_EPSILON
-        if self._protocol.echo_index_known:
-            self._send_value(name, self._index[name])
-            if changed:
-                self._unsaved.add(name)
-                self._resend_at = now_s + _PX4_RESEND_AFTER_S
-        else:
-            self._send_value(name, -1)
+        self._send_value(name, self._index[name] if self._protocol.echo_index_known else -1)
+        resend_after_s = self._protocol.resend_changed_after_s
+        if changed and resend_after_s is not None:
+            self._unsaved.add(name)
+            self._resend_at = now_s + resend_after_s
 
     @staticmethod
-    def _bytewise_value(message, type_: int) -> Value | None:
-        # PX4: INT32 <-> MAV_PARAM_TYPE_INT32, float <-> REAL32, anything else is dropped.
-        wanted = mavlink.MAV_PARAM_TYPE_INT32 if type_ in _INT_RANGES else PARAM_REAL32
-        if int(message.param_type) != wanted:
-            return None
+    def _bytewise_value(message, type_: int) -> Value:
+        # PX4 param_set(param, &set.param_value): the four bytes, as the parameter's type.
         raw = _first_field_bytes(message)
         if type_ in _INT_RANGES:
             return struct.unpack("<i", raw)[0]

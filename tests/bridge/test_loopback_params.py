@@ -322,3 +322,16 @@ def test_the_loopback_answers_the_recorded_param_session_as_the_real_firmware_di
             server.update(request.t + step)
         ours = [_answer(m.param_id, m.param_type, m.param_index, m.param_value) for m in sent]
         assert ours == recorded, (n, request.msg)
+
+
+def test_the_loopback_command_line_refuses_a_param_without_a_value(capsys):
+    from mavlink_bridge.loopback.autopilot import main
+
+    with pytest.raises(SystemExit) as exited:
+        main(["--listen", "127.0.0.1:0", "--param", "WPNAV_RADIUS"])
+    assert exited.value.code == 2
+    assert "--param must be NAME=VALUE, got 'WPNAV_RADIUS'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exited:
+        main(["--listen", "127.0.0.1:0", "--profile", "px4", "--param", "WPNAV_RADIUS=50"])
+    assert exited.value.code == 2
+    assert "unknown parameter 'WPNAV_RADIUS'" in capsys.readouterr().err
