@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from transcript import Transcript
 
 from mavlink_bridge._mavlink import mavlink
@@ -335,3 +337,46 @@ def test_the_loopback_command_line_refuses_a_param_without_a_value(capsys):
         main(["--listen", "127.0.0.1:0", "--profile", "px4", "--param", "WPNAV_RADIUS=50"])
     assert exited.value.code == 2
     assert "unknown parameter 'WPNAV_RADIUS'" in capsys.readouterr().err
+
+
+_TYPES = st.sampled_from([1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 255])
+
+
+@settings(max_examples=300, deadline=None)
+@given(firmware=st.sampled_from(["px4", "ardupilot"]),
+       requests=st.lists(st.tuples(
+           st.sampled_from(["set", "read", "list"]),
+           st.one_of(st.sampled_from(["WPNAV_RADIUS", "WP_YAW_BEHAVIOR", "NAV_ACC_RAD",
+                                      "NAV_DLL_ACT", "MAV_SYS_ID", "MAV_SYSID", "_HASH_CHECK"]),
+                     st.text(max_size=16).filter(lambda t: "\x00" not in t)),
+           st.binary(min_size=4, max_size=4), _TYPES, st.integers(-1, 40)), max_size=12))
+def test_any_parameter_traffic_keeps_every_value_in_its_type(firmware, requests):
+    """Arbitrary PARAM_SET / READ / LIST bytes never raise, every answer is a PARAM_VALUE of a
+    parameter of the table (or the hash), and every stored value fits its type."""
+    sent: list = []
+    protocol = profile_of(firmware).params
+    server = ParameterServer(protocol, send=sent.append, system_id=1, component_id=1)
+    for n, (kind, name, raw, type_, index) in enumerate(requests):
+        value = struct.unpack("<f", raw)[0]
+        encoded = name.encode()[:16]
+        if kind == "set":
+            message = mavlink.MAVLink_param_set_message(1, 1, encoded, value, type_)
+        elif kind == "read":
+            message = mavlink.MAVLink_param_request_read_message(1, 1, encoded, index)
+        else:
+            message = mavlink.MAVLink_param_request_list_message(1, 1)
+        try:
+            wired = _wire(message)
+        except (UnicodeDecodeError, mavlink.MAVError):
+            continue  # a name pymavlink itself cannot carry
+        server.handle(wired, float(n))
+        server.update(float(n) + 0.5)
+    assert {m.param_id for m in sent} <= set(protocol.defaults) | {"_HASH_CHECK"}
+    ranges = {2: (-(2**7), 2**7 - 1), 4: (-(2**15), 2**15 - 1), 6: (-(2**31), 2**31 - 1)}
+    for name, value in server.values().items():
+        type_ = protocol.defaults[name][0]
+        if type_ in ranges:
+            low, high = ranges[type_]
+            assert isinstance(value, int) and low <= value <= high, (name, value)
+        else:
+            assert isinstance(value, float)
