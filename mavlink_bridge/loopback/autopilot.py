@@ -173,6 +173,11 @@ class LoopbackAutopilot:
         the system id parameter always holds `system_id`. Unknown names raise
         `BridgeValueError`. Ground stations read and change them with the MAVLink parameter
         protocol; `params` (the property) returns the current values.
+    on_params : callable, optional
+        Called with the current values (a dict) once at `start` and after every PARAM_SET
+        that changes one, on the autopilot's thread: how a flight model follows
+        ``WPNAV_SPEED`` / ``MPC_XY_CRUISE`` and the acceptance radius
+        (``profile_of(profile).params.flight_model_values`` converts them).
     """
 
     def __init__(
@@ -195,6 +200,7 @@ class LoopbackAutopilot:
         peer_timeout_s: float = 10.0,
         readback: str = "documented",
         params: Mapping[str, float] | None = None,
+        on_params: Callable[[dict[str, int | float]], None] | None = None,
     ) -> None:
         if readback not in ("documented", "firmware"):
             raise BridgeValueError(f"readback must be 'documented' or 'firmware', got {readback!r}")
@@ -251,8 +257,9 @@ class LoopbackAutopilot:
         self._gate = PacketGate(signing_key=self._signing_key, own_signing=self._mav.signing)
         self._params = ParameterServer(
             self._firmware.params, send=self._send, system_id=system_id,
-            component_id=component_id, overrides=params,
+            component_id=component_id, overrides=params, on_change=on_params,
         )  # fmt: skip
+        self._on_params = on_params
 
         self._sock: socket.socket | None = None
         self._conn: socket.socket | None = None  # TCP client
@@ -353,6 +360,8 @@ class LoopbackAutopilot:
                     ardupilot_firmware_readback if self._firmware_readback else None
                 ),
             )
+        if self._on_params is not None:
+            self._on_params(self._params.values())  # before the thread: nothing runs yet
         self._loop.start(self._run, name=f"loopback-{self.profile}-{self.port}")
         return self
 

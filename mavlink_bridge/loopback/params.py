@@ -144,6 +144,9 @@ class ParameterServer:
         Name -> value at boot instead of the firmware default (like SITL's ``--defaults``
         file or PX4's ``param set``). Unknown names and values the type cannot hold raise
         `BridgeValueError`.
+    on_change : callable, optional
+        Called with `values` after every PARAM_SET that changes a value (on the caller's
+        thread: the autopilot's loop), e.g. to feed a flight model the new speed or radius.
     """
 
     def __init__(
@@ -154,8 +157,10 @@ class ParameterServer:
         system_id: int,
         component_id: int,
         overrides: Mapping[str, float] | None = None,
+        on_change: Callable[[dict[str, Value]], None] | None = None,
     ) -> None:
         self._protocol = protocol
+        self._on_change = on_change
         self._send = send
         self._system_id = system_id
         self._component_id = component_id
@@ -262,6 +267,7 @@ class ParameterServer:
         wanted = PARAM_INT32 if type_ in _INT_RANGES else PARAM_REAL32
         if self._protocol.set_type_must_match and int(message.param_type) != wanted:
             return
+        value: Value | None
         if self._protocol.int_bytewise:
             value = self._bytewise_value(message, type_)
         else:
@@ -278,6 +284,8 @@ class ParameterServer:
         if changed and resend_after_s is not None:
             self._unsaved.add(name)
             self._resend_at = now_s + resend_after_s
+        if old != value and self._on_change is not None:
+            self._on_change(self.values())
 
     @staticmethod
     def _bytewise_value(message, type_: int) -> Value:

@@ -380,3 +380,17 @@ def test_any_parameter_traffic_keeps_every_value_in_its_type(firmware, requests)
             assert isinstance(value, int) and low <= value <= high, (name, value)
         else:
             assert isinstance(value, float)
+
+
+def test_on_params_sees_the_boot_values_and_every_change(raw_gcs):
+    seen: list[dict] = []
+    with LoopbackAutopilot("ardupilot", on_params=seen.append) as vehicle:
+        assert [v["WPNAV_RADIUS"] for v in seen] == [200.0]
+        gcs = raw_gcs(vehicle.port)
+        assert gcs.hello() is not None
+        for value in (50, 50, 75):  # the repeated value changes nothing
+            gcs.conn.param_set_send("WPNAV_RADIUS", value)
+            assert gcs.recv("PARAM_VALUE", where=lambda m: m.param_id == "WPNAV_RADIUS")
+    assert [v["WPNAV_RADIUS"] for v in seen] == [200.0, 50.0, 75.0]
+    model = profile_of("ardupilot").params.flight_model_values(seen[-1])
+    assert model["acceptance_radius_m"] == 0.75 and model["cruise_speed_m_s"] == 10.0
