@@ -137,7 +137,11 @@ class MavsdkMissionClient:
         try:
             from mavsdk import ComponentType, Configuration, Mavsdk
             from mavsdk.plugins.geofence import Geofence, GeofenceError
-            from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
+            from mavsdk.plugins.mavlink_direct import (
+                MavlinkDirect,
+                MavlinkDirectError,
+                MavlinkMessage,
+            )
             from mavsdk.plugins.mission_raw import MissionItem as RawItem
             from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
         except ImportError as exc:  # optional dependency
@@ -146,6 +150,7 @@ class MavsdkMissionClient:
         self._raw_error = MissionRawError
         self._geofence_error = GeofenceError
         self._direct_message = MavlinkMessage
+        self._direct_error = MavlinkDirectError
         self.url = url
         self._sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         result = self._sdk.add_any_connection(mavsdk_url(url))
@@ -262,6 +267,9 @@ class MavsdkMissionClient:
                 self._direct.send_message(request)
                 if arrived.wait(_CLEAR_TIMEOUT_S):
                     break
+        except self._direct_error as exc:
+            raise LinkError(f"MAVSDK could not send MISSION_CLEAR_ALL: {exc}",
+                            url=self.url) from exc
         finally:
             self._direct.unsubscribe_message(handle)
         if not acks:
