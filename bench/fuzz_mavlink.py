@@ -422,8 +422,7 @@ def _expected_store(profile: str, mission, vehicle: LoopbackAutopilot):
 
 
 def _alive(vehicle: LoopbackAutopilot) -> bool:
-    thread = vehicle._thread
-    return thread is not None and thread.is_alive() and vehicle.error is None
+    return vehicle.alive and vehicle.error is None
 
 
 def _timings(profile: str) -> VehicleTimings:

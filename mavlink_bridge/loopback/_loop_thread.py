@@ -32,6 +32,11 @@ class LoopThread:
         """Whether `start` ran and `stop` has not."""
         return self._thread is not None
 
+    @property
+    def alive(self) -> bool:
+        """Whether the thread runs now (started, not stopped, and `body` has not ended)."""
+        return self._thread is not None and self._thread.is_alive()
+
     def start(self, body: Callable[[], None], *, name: str, ready_timeout_s: float = 5.0) -> None:
         """Start `body` on a new thread called `name`; returns once the thread runs."""
         if self._thread is not None:

@@ -319,6 +319,11 @@ class LoopbackAutopilot:
         """An exception that stopped the loop thread (None while healthy)."""
         return self._loop.error
 
+    @property
+    def alive(self) -> bool:
+        """Whether the loop thread runs (started, not stopped, not ended by an error)."""
+        return self._loop.alive
+
     def start(self) -> LoopbackAutopilot:
         """Bind the socket and start the loop thread. Returns self."""
         if self._loop.started:

@@ -237,3 +237,14 @@ def test_process_mode_starts_and_answers_a_heartbeat(raw_gcs):
     finally:
         proc.terminate()
         assert proc.wait(timeout=10) == 0
+
+
+def test_the_loop_thread_runs_between_start_and_stop_and_a_second_start_is_refused():
+    vehicle = LoopbackAutopilot("px4")
+    assert not vehicle.alive
+    with vehicle:
+        assert vehicle.alive and vehicle.error is None
+        with pytest.raises(RuntimeError, match="LoopbackAutopilot already started"):
+            vehicle.start()
+    assert not vehicle.alive
+    vehicle.stop()  # idempotent
