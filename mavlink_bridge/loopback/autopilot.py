@@ -1,7 +1,8 @@
 """A loopback autopilot: a PX4- or ArduPilot-like vehicle on a real 127.0.0.1 socket.
 
 It speaks the vehicle side of the MAVLink mission protocol exactly as the profile's firmware
-does (see `mavlink_bridge.loopback.transfer`), sends HEARTBEATs, answers commands, signs and
+does (see `mavlink_bridge.loopback.transfer`) and its parameter protocol over the firmware's
+parameter table (`mavlink_bridge.loopback.params`), sends HEARTBEATs, answers commands, signs and
 checks signatures, and hands everything that is not the mission protocol to a pluggable
 `~mavlink_bridge.loopback.vehicle.VehicleModel`. Ground stations, MAVSDK, QGroundControl and
 MAVProxy can all connect to it, so uploads are tested without hardware::
@@ -24,15 +25,16 @@ import argparse
 import math
 import select
 import socket
-import threading
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.errors import BridgeValueError, SigningError
+from mavlink_bridge.loopback._loop_thread import LoopThread
 from mavlink_bridge.loopback._process import run_until_signalled
 from mavlink_bridge.loopback.link import LinkCounters, PacketGate, signing_timestamp_now
+from mavlink_bridge.loopback.params import PARAM_MESSAGES, ParameterServer
 from mavlink_bridge.loopback.storage import (
     ardupilot_firmware_readback,
     px4_firmware_readback,
@@ -165,6 +167,17 @@ class LoopbackAutopilot:
         and answers in the ``_INT`` frames; ArduCopter keeps only what its 15-byte commands
         hold (integer hold time, centimetre altitudes, ...). Use it to prove a GCS's
         verification tolerates real vehicles.
+    params : mapping, optional
+        Parameter values at boot instead of the firmware defaults of
+        ``missions.firmware.profile_of(profile).params`` (like SITL's ``--defaults`` file);
+        the system id parameter always holds `system_id`. Unknown names raise
+        `BridgeValueError`. Ground stations read and change them with the MAVLink parameter
+        protocol; `params` (the property) returns the current values.
+    on_params : callable, optional
+        Called with the current values (a dict) once at `start` and after every PARAM_SET
+        that changes one, on the autopilot's thread: how a flight model follows
+        ``WPNAV_SPEED`` / ``MPC_XY_CRUISE`` and the acceptance radius
+        (``profile_of(profile).params.flight_model_values`` converts them).
     """
 
     def __init__(
@@ -186,6 +199,8 @@ class LoopbackAutopilot:
         udp_peers: str = "last",
         peer_timeout_s: float = 10.0,
         readback: str = "documented",
+        params: Mapping[str, float] | None = None,
+        on_params: Callable[[dict[str, int | float]], None] | None = None,
     ) -> None:
         if readback not in ("documented", "firmware"):
             raise BridgeValueError(f"readback must be 'documented' or 'firmware', got {readback!r}")
@@ -240,16 +255,18 @@ class LoopbackAutopilot:
             self._mav.signing.link_id = link_id
             self._mav.signing.timestamp = signing_timestamp_now()
         self._gate = PacketGate(signing_key=self._signing_key, own_signing=self._mav.signing)
+        self._params = ParameterServer(
+            self._firmware.params, send=self._send, system_id=system_id,
+            component_id=component_id, overrides=params, on_change=on_params,
+        )  # fmt: skip
+        self._on_params = on_params
 
         self._sock: socket.socket | None = None
         self._conn: socket.socket | None = None  # TCP client
         self._conn_parser = None
         self._peer: tuple[str, int] | None = None
         self._server: Px4MissionServer | ArduPilotMissionServer | None = None
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
-        self._running = threading.Event()
-        self._error: BaseException | None = None
+        self._loop = LoopThread("LoopbackAutopilot")
         self._sent_current: int | None = None
         self._sent_home: tuple[float, float, float] | None = None
 
@@ -282,6 +299,12 @@ class LoopbackAutopilot:
         """The items of `mission_type` the vehicle holds now (0 mission, 1 fence, 2 rally)."""
         return self._store.stored(mission_type)
 
+    @property
+    def params(self) -> dict[str, int | float]:
+        """The vehicle's parameters now, by name (a copy: ints for integer parameters,
+        floats as float32 holds them). Ground stations change them with PARAM_SET."""
+        return self._params.values()
+
     def counters(self) -> LinkCounters:
         """Received / rejected packet counters."""
         return self._gate.counters()
@@ -294,11 +317,16 @@ class LoopbackAutopilot:
     @property
     def error(self) -> BaseException | None:
         """An exception that stopped the loop thread (None while healthy)."""
-        return self._error
+        return self._loop.error
+
+    @property
+    def alive(self) -> bool:
+        """Whether the loop thread runs (started, not stopped, not ended by an error)."""
+        return self._loop.alive
 
     def start(self) -> LoopbackAutopilot:
         """Bind the socket and start the loop thread. Returns self."""
-        if self._thread is not None:
+        if self._loop.started:
             raise RuntimeError("LoopbackAutopilot already started")
         if self._scheme == "udp":
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -337,20 +365,14 @@ class LoopbackAutopilot:
                     ardupilot_firmware_readback if self._firmware_readback else None
                 ),
             )
-        self._stop.clear()
-        self._thread = threading.Thread(
-            target=self._run, name=f"loopback-{self.profile}-{self.port}", daemon=True
-        )
-        self._thread.start()
-        self._running.wait(5.0)
+        if self._on_params is not None:
+            self._on_params(self._params.values())  # before the thread: nothing runs yet
+        self._loop.start(self._run, name=f"loopback-{self.profile}-{self.port}")
         return self
 
     def stop(self) -> None:
         """Stop the thread and close the sockets (idempotent)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(5.0)
-            self._thread = None
+        self._loop.stop()
         for sock in (self._conn, self._sock):
             if sock is not None:
                 sock.close()
@@ -366,35 +388,31 @@ class LoopbackAutopilot:
     # -- the loop -------------------------------------------------------------------------------
 
     def _run(self) -> None:
-        self._running.set()
         next_heartbeat = next_tick = next_home = self._clock()
         home_period = _HOME_STREAM_PERIOD_S[self.profile]
-        try:
-            while not self._stop.is_set():
-                readable = [s for s in (self._sock, self._conn) if s is not None]
-                ready, _, _ = select.select(readable, [], [], _LOOP_PERIOD_S)
-                for sock in ready:
-                    self._receive(sock)
-                now = self._clock()
-                self._mission_server.update(now)
-                if now >= next_heartbeat:
-                    next_heartbeat = max(next_heartbeat + self._heartbeat_period, now)
-                    self._send_heartbeat()
-                    self._send_mission_current()
-                elif self._store.current_seq != self._sent_current:
-                    self._send_mission_current()
-                if home_period is not None and now >= next_home:
-                    next_home = max(next_home + home_period, now)
-                    self._send_home_position()
-                elif home_period is None and self._home_key() != self._sent_home:
-                    self._send_home_position()  # ArduPilot: when home is set or moves
-                if now >= next_tick:
-                    next_tick = max(next_tick + self._tick_period, now)
-                    for message in self._vehicle.tick(now, self._store) or ():
-                        self._send(message)
-        except Exception as exc:  # the thread must not die silently: keep it for the owner
-            self._error = exc
-            raise
+        while not self._loop.stopping.is_set():
+            readable = [s for s in (self._sock, self._conn) if s is not None]
+            ready, _, _ = select.select(readable, [], [], _LOOP_PERIOD_S)
+            for sock in ready:
+                self._receive(sock)
+            now = self._clock()
+            self._mission_server.update(now)
+            self._params.update(now)
+            if now >= next_heartbeat:
+                next_heartbeat = max(next_heartbeat + self._heartbeat_period, now)
+                self._send_heartbeat()
+                self._send_mission_current()
+            elif self._store.current_seq != self._sent_current:
+                self._send_mission_current()
+            if home_period is not None and now >= next_home:
+                next_home = max(next_home + home_period, now)
+                self._send_home_position()
+            elif home_period is None and self._home_key() != self._sent_home:
+                self._send_home_position()  # ArduPilot: when home is set or moves
+            if now >= next_tick:
+                next_tick = max(next_tick + self._tick_period, now)
+                for message in self._vehicle.tick(now, self._store) or ():
+                    self._send(message)
 
     def _receive(self, sock: socket.socket) -> None:
         if self._scheme == "udp":
@@ -505,7 +523,8 @@ class LoopbackAutopilot:
         version = self._firmware.firmware_version
         self._send(
             mavlink.MAVLink_autopilot_version_message(
-                _CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+                _CAPABILITIES | self._firmware.params.capabilities, version, 0, 0, 0,
+                [0] * 8, [0] * 8, [0] * 8, 0, 0,
                 0x4C4F4F50_00000000 | self.system_id,  # "LOOP": a recognisable uid
             )
         )  # fmt: skip
@@ -539,6 +558,8 @@ class LoopbackAutopilot:
                     _CMD_DO_SET_MODE,
                     mavlink.MAV_RESULT_UNSUPPORTED if result is None else result,
                 )
+        elif kind in PARAM_MESSAGES:
+            self._params.handle(message, self._clock())
         else:
             self._mission_server.handle(message, self._clock())
 
@@ -627,20 +648,35 @@ def main(argv: list[str] | None = None) -> int:
         "--signing-key", default=None, help="64 hex digits, or a file holding the key"
     )
     parser.add_argument("--not-ready-s", type=float, default=0.0)
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a parameter's value at boot instead of the firmware default")
     args = parser.parse_args(argv)
+    params: dict[str, float] = {}
+    for text in args.param:
+        name, sep, value = text.partition("=")
+        try:
+            params[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name.strip():
+            parser.error(f"--param must be NAME=VALUE, got {text!r}")
     try:
         key = load_key(args.signing_key) if args.signing_key else None
     except SigningError as exc:
         parser.error(str(exc))
-    autopilot = LoopbackAutopilot(
-        args.profile,
-        args.listen,
-        system_id=args.sysid,
-        component_id=args.compid,
-        capacity=args.capacity,
-        signing_key=key,
-        not_ready_s=args.not_ready_s,
-    )
+    try:
+        autopilot = LoopbackAutopilot(
+            args.profile,
+            args.listen,
+            system_id=args.sysid,
+            component_id=args.compid,
+            capacity=args.capacity,
+            signing_key=key,
+            not_ready_s=args.not_ready_s,
+            params=params,
+        )
+    except BridgeValueError as exc:
+        parser.error(str(exc))
     return run_until_signalled(autopilot, f"listening {args.profile} " + "{service.address}")
 
 
