@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from planner import _aot
 from planner._progress import Progress, run_sliced, span
 from planner.errors import PlannerArgumentError
 
@@ -128,10 +129,11 @@ def clearance_field(
     # `progress` wants to hear how far they got.
     col_row = np.empty((height, width), dtype=np.int32)
     half_res = 0.5 * float(resolution_m)
-    run_sliced(width, lambda lo, hi: _edt_columns(blocked, col_row, lo, hi),
+    columns, rows = _aot.kernels(_edt_columns, _edt_rows)  # compiled at install if built
+    run_sliced(width, lambda lo, hi: columns(blocked, col_row, lo, hi),
                span(progress, 0.0, 0.15), unit=height)
-    run_sliced(height, lambda lo, hi: _edt_rows(col_row, key, near_x, near_y, clearance,
-                                                 half_res, lo, hi),
+    run_sliced(height, lambda lo, hi: rows(col_row, key, near_x, near_y, clearance,
+                                           half_res, lo, hi),
                span(progress, 0.15, 1.0), unit=width)
     if pad:
         key = key[1:-1, 1:-1]

@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from planner import _aot
 from planner._graph import (
     descending_order,
     merge_tree_finish,
@@ -72,6 +73,12 @@ from planner.distance import EDGES, ClearanceField, clearance_field
 from planner.errors import PlannerArgumentError, PlannerTypeError
 from planner.grid import DerivedCache, DroneSpec, OccupancyGrid
 from planner.motion import MotionChecker
+
+# Compiled at install when the extension was built (`planner._aot`), else the JIT kernels.
+(descending_order, merge_tree_finish, merge_tree_init, merge_tree_roots, merge_tree_seed,
+ merge_tree_steps, nearest_labels, requirement_field) = _aot.kernels(
+    descending_order, merge_tree_finish, merge_tree_init, merge_tree_roots, merge_tree_seed,
+    merge_tree_steps, nearest_labels, requirement_field)
 
 __all__ = ["MODES", "InflatedGrid", "inflate"]
 

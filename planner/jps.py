@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner import _aot
 from planner._jps_kernel import (
     HEAP_ENTRY,
     NODE_STATE,
@@ -24,6 +25,8 @@ from planner._jps_kernel import (
     pack_planes,
 )
 from planner.errors import EndpointError, MapTooLargeError, PlannerArgumentError
+
+jps_kernel = _aot.kernels(jps_kernel)  # compiled at install when built (`planner._aot`)
 
 __all__ = ["JumpPointSearch", "SearchResult", "jps_search"]
 

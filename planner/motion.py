@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner import _clearance_kernels as _k
+from planner import _aot, _clearance_kernels
 from planner.distance import EDGES
 from planner.errors import PlannerArgumentError
 from planner.grid import OccupancyGrid
+
+_k = _aot.namespace(_clearance_kernels)  # compiled at install when built (`planner._aot`)
 
 __all__ = ["MotionChecker", "motion_checker"]
 

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from planner import _subcell
+from planner import _aot, _subcell
 from planner._graph import bottleneck_between, descending_order, dijkstra_path
 from planner.clearance import polyline_clearance_m
 from planner.errors import EndpointError, NoPathError, PlannerArgumentError, PlannerTypeError
@@ -38,6 +38,8 @@ from planner.inflation import InflatedGrid, inflate
 from planner.jps import JumpPointSearch
 from planner.path import GridPath
 from planner.reduction import candidate_indices, reduce_path, reduce_points
+
+descending_order = _aot.kernels(descending_order)  # compiled at install when built
 
 __all__ = ["plan_path"]
 

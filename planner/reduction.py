@@ -30,9 +30,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner import _reduction_kernels as _rk
+from planner import _aot, _reduction_kernels
 from planner.errors import PlannerArgumentError
 from planner.motion import motion_checker
+
+_rk = _aot.namespace(_reduction_kernels)  # compiled at install when built (`planner._aot`)
 
 __all__ = ["Reduction", "candidate_indices", "reduce_path", "reduce_points", "reduce_waypoints"]
 

@@ -1,0 +1,210 @@
+"""The kernels compiled at install (``planner._aot_kernels``), the JIT kernels as fallback.
+
+The install builds the kernels a plan calls from Python into an extension module
+(`planner._aot_build`, run by ``setup.py``): a fresh install's first plan then compiles
+nothing, where the JIT would compile for 35-50 s. `kernels` hands a caller, for each JIT
+dispatcher it names, a function that calls the ahead-of-time code when the arguments have
+exactly the types it was built for (`planner._aot_spec`) and the dispatcher otherwise.
+
+The check matters: the extension's wrapper converts any ndarray to the declared array type
+without looking at its dtype, dimensions or strides, so a float array passed where an int
+array is declared would be read as garbage. The checks are generated per signature (one
+``if`` of ``type`` / ``dtype`` / ``ndim`` / contiguity tests), a few hundred nanoseconds a
+call.
+
+The extension is not used (and every kernel runs under the JIT, as before) when it was not
+built (no compiler at install, a numba without ``pycc``), when it was built for another CPU,
+or with ``JPS_PLANNER_NO_AOT=1`` in the environment. `status` says which.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DISABLE_ENV", "kernels", "namespace", "status", "uses_aot"]
+
+DISABLE_ENV = "JPS_PLANNER_NO_AOT"
+
+_state: dict[str, Any] = {}
+
+
+def host_cpu() -> dict:
+    """The CPU numba's JIT compiles for here: LLVM's name and feature string."""
+    import llvmlite.binding as llvm
+    from numba.core import config
+    from numba.core.codegen import get_host_cpu_features
+
+    return {"name": config.CPU_NAME or llvm.get_host_cpu_name(),
+            "features": get_host_cpu_features()}
+
+
+def kernel_sources_digest() -> str:
+    """SHA-256 over the planner's kernel sources (every ``planner/*.py`` with an ``@njit``,
+    and the signature list): what the extension was built from. After an edit (an editable
+    install's tree) the extension is stale and the JIT kernels run instead."""
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(here.glob("*.py")):
+        text = path.read_bytes()
+        if b"@njit" in text or path.name == "_aot_spec.py":
+            digest.update(path.name.encode() + b"\0" + text + b"\0")
+    return digest.hexdigest()
+
+
+def build_stamp() -> dict:
+    """What an extension must match to be used here: CPU and kernel sources."""
+    return {**host_cpu(), "sources": kernel_sources_digest()}
+
+
+def _load() -> tuple[Any, str]:
+    if os.environ.get(DISABLE_ENV, "") not in ("", "0"):
+        return None, f"disabled by ${DISABLE_ENV}"
+    try:
+        ext = importlib.import_module("planner._aot_kernels")
+    except ImportError as exc:
+        return None, f"not built ({exc})"
+    try:
+        built = json.loads(ext.build_stamp())
+    except (AttributeError, TypeError, ValueError) as exc:
+        return None, f"unreadable ({exc})"
+    here = build_stamp()
+    if built.get("sources") != here["sources"]:
+        return None, "stale: built from other kernel sources (reinstall to rebuild)"
+    if built != here:
+        return None, f"built for CPU {built.get('name')!r}, running on {here['name']!r}"
+    return ext, "loaded"
+
+
+def _extension() -> Any:
+    if "ext" not in _state:
+        _state["ext"], _state["status"] = _load()
+    return _state["ext"]
+
+
+def status() -> str:
+    """``"loaded"``, or why the ahead-of-time kernels are not used."""
+    _extension()
+    return _state["status"]
+
+
+def _array_check(name: str, ty, consts: dict) -> str:
+    from numba.np import numpy_support
+
+    dtype = f"_d{len(consts)}"
+    consts[dtype] = numpy_support.as_dtype(ty.dtype)
+    flag = {"C": "c_contiguous", "F": "f_contiguous"}.get(ty.layout)
+    check = (f"type({name}) is _ndarray and ({name}.dtype is {dtype} or {name}.dtype == "
+             f"{dtype}) and {name}.ndim == {ty.ndim}")
+    return check + (f" and {name}.flags.{flag}" if flag else "")
+
+
+def _check(name: str, ty, consts: dict) -> str:
+    """A Python expression true when `name` is typed `ty` by numba's dispatcher."""
+    from numba.core import types
+
+    if isinstance(ty, types.Array):
+        return _array_check(name, ty, consts)
+    if ty == types.boolean:
+        return f"type({name}) in _bools"
+    if ty == types.int64:
+        return f"type({name}) in _ints"
+    if ty == types.float64:
+        return f"type({name}) in _floats"
+    raise TypeError(f"no ahead-of-time argument check for {ty}")
+
+
+def _guarded(dispatcher, compiled: list[tuple[tuple, Callable]]) -> Callable:
+    """A function with `dispatcher`'s parameters that calls the first of `compiled`
+    (``(argument types, ahead-of-time function)``) whose types the arguments have, else
+    `dispatcher`."""
+    import inspect
+
+    params = list(inspect.signature(dispatcher.py_func).parameters.values())
+    names = [p.name for p in params]
+    consts: dict[str, Any] = {
+        "_jit": dispatcher, "_ndarray": np.ndarray, "_bools": (bool, np.bool_),
+        "_ints": (int, np.int64), "_floats": (float, np.float64),
+    }
+    head = ", ".join(
+        p.name if p.default is inspect.Parameter.empty else f"{p.name}=_default_{p.name}"
+        for p in params)
+    consts.update({f"_default_{p.name}": p.default for p in params
+                   if p.default is not inspect.Parameter.empty})
+    call = ", ".join(names)
+    lines = [f"def {dispatcher.__name__}({head}):"]
+    for n, (args, function) in enumerate(compiled):
+        if len(args) != len(names):
+            raise TypeError(f"{dispatcher.__name__}: {len(args)} types for {len(names)} "
+                            "parameters")
+        consts[f"_aot{n}"] = function
+        checks = " and ".join(_check(name, ty, consts) for name, ty in zip(names, args,
+                                                                            strict=True))
+        lines += [f"    if {checks}:", f"        return _aot{n}({call})"]
+    lines.append(f"    return _jit({call})")
+    scope: dict[str, Any] = dict(consts)
+    exec("\n".join(lines), scope)  # generated from the types only
+    wrapper = scope[dispatcher.__name__]
+    wrapper.__doc__ = dispatcher.__doc__
+    wrapper.__wrapped__ = dispatcher
+    wrapper.aot_functions = [f for _, f in compiled]
+    return wrapper
+
+
+def _prefer(dispatcher) -> Callable:
+    ext = _extension()
+    if ext is None:
+        return dispatcher
+    from planner import _aot_spec
+
+    func = dispatcher.py_func
+    signatures = _aot_spec.KERNELS.get(func.__module__, {}).get(func.__name__)
+    if not signatures:
+        return dispatcher
+    compiled = []
+    for n, args in enumerate(signatures):
+        function = getattr(ext, _aot_spec.symbol(func.__module__, func.__name__, n), None)
+        if function is not None:
+            compiled.append((args, function))
+    key = (func.__module__, func.__name__)
+    if not compiled:
+        return dispatcher
+    if key not in _state:
+        _state[key] = _guarded(dispatcher, compiled)
+    return _state[key]
+
+
+def kernels(*dispatchers) -> Any:
+    """For each JIT dispatcher, what a Python caller should call: its guarded ahead-of-time
+    version (see the module docstring) or the dispatcher itself. One dispatcher: returns one
+    callable; several: a tuple, in order."""
+    chosen = tuple(_prefer(d) for d in dispatchers)
+    return chosen[0] if len(chosen) == 1 else chosen
+
+
+class namespace:  # stands in for a module, hence the lower-case name
+    """A kernel module whose attributes are `kernels` of its dispatchers: write
+    ``_rk = namespace(_reduction_kernels)`` and call ``_rk.reduce_points(...)`` as before."""
+
+    def __init__(self, module) -> None:
+        self._module = module
+        for name, value in vars(module).items():
+            if hasattr(value, "py_func") and hasattr(value, "signatures"):
+                chosen = _prefer(value)
+                if chosen is not value:
+                    setattr(self, name, chosen)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._module, name)
+
+
+def uses_aot(dispatcher) -> bool:
+    """Whether Python callers of `dispatcher` get ahead-of-time code for some signature."""
+    return _prefer(dispatcher) is not dispatcher
