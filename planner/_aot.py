@@ -47,21 +47,24 @@ def host_cpu() -> dict:
 
 
 def kernel_sources_digest() -> str:
-    """SHA-256 over the planner's kernel sources (every ``planner/*.py`` with an ``@njit``,
-    and the signature list): what the extension was built from. After an edit (an editable
+    """SHA-256 over the planner's kernel sources (every ``planner/*.py`` with an ``@njit``
+    decorator, and the signature list): what the extension was built from. After an edit (an editable
     install's tree) the extension is stale and the JIT kernels run instead."""
     here = Path(__file__).resolve().parent
     digest = hashlib.sha256()
     for path in sorted(here.glob("*.py")):
         text = path.read_bytes()
-        if b"@njit" in text or path.name == "_aot_spec.py":
+        if b"\n@njit" in text or path.name == "_aot_spec.py":
             digest.update(path.name.encode() + b"\0" + text + b"\0")
     return digest.hexdigest()
 
 
 def build_stamp() -> dict:
-    """What an extension must match to be used here: CPU and kernel sources."""
-    return {**host_cpu(), "sources": kernel_sources_digest()}
+    """What an extension must match to be used here: CPU, numba (the JIT it stands in for)
+    and kernel sources."""
+    import numba
+
+    return {**host_cpu(), "numba": numba.__version__, "sources": kernel_sources_digest()}
 
 
 def _load() -> tuple[Any, str]:
@@ -78,6 +81,8 @@ def _load() -> tuple[Any, str]:
     here = build_stamp()
     if built.get("sources") != here["sources"]:
         return None, "stale: built from other kernel sources (reinstall to rebuild)"
+    if built.get("numba") != here["numba"]:
+        return None, f"built with numba {built.get('numba')}, running {here['numba']}"
     if built != here:
         return None, f"built for CPU {built.get('name')!r}, running on {here['name']!r}"
     return ext, "loaded"

@@ -87,6 +87,9 @@ def setup_kwargs() -> dict:
         failed: ClassVar[set[str]] = set()
 
         def build_extension(self, ext) -> None:
+            # Always: the extension's inputs are the kernel sources, which build_ext's
+            # timestamp check does not know about.
+            self.force = True
             try:
                 with host_features():
                     ext._prepare_object_files(self)  # the kernels' object file
