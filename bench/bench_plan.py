@@ -50,7 +50,7 @@ from bench import _warthog  # noqa: E402
 from bench._results import RESULTS, write_results  # noqa: E402
 from bench.bench_cli import command as cli_command  # noqa: E402
 from bench.bench_search import machine, octile_length, pick_queries  # noqa: E402
-from planner import planning  # noqa: E402
+from planner import _aot, planning  # noqa: E402
 from planner.jps import JumpPointSearch  # noqa: E402
 from planner.movingai import read_movingai_map, read_scenarios  # noqa: E402
 from planner.planning import plan_path  # noqa: E402
@@ -228,35 +228,83 @@ def fixed_cost(repeat: int) -> dict:
     }
 
 
+# The ways a first plan can get its kernels, measured side by side (issue #16, cold start).
+CLI_VARIANTS = {
+    "aot": "the install's ahead-of-time kernels (planner._aot; shipped)",
+    "jit": f"numba's JIT only ({_aot.DISABLE_ENV}=1): the first run compiles every kernel",
+    "jit_parallel": "JIT, with bench/_parallel_compile.py compiling the reduction and audit "
+                    "kernels in a second process while the plan compiles the rest",
+}
+
+
+def _cli_run(argv: list[str], env: dict, helper: bool) -> dict:
+    """One ``missionctl plan`` process: wall time until it exits, CPU of it (and of the helper
+    process, when there is one)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    side = (subprocess.Popen([sys.executable, str(REPO / "bench" / "_parallel_compile.py")],
+                             env=env, cwd=REPO, stdout=subprocess.DEVNULL)
+            if helper else None)
+    done = subprocess.run(argv, capture_output=True, text=True, env=env, cwd=REPO, check=False)
+    wall = time.perf_counter() - t0
+    if side is not None:
+        side.wait()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode != 0:
+        raise SystemExit(f"missionctl plan failed ({done.returncode}): {done.stderr}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"wall_s": wall, "cpu_s": cpu, "stderr": done.stderr.strip()[-400:]}
+
+
 def cli_runs(repeat: int) -> dict:
-    """``missionctl plan`` (bench_cli's command, with the figure) as fresh processes: first
-    with an empty numba cache, then `repeat` warm runs from the cache the first one wrote."""
+    """``missionctl plan`` (bench_cli's command, with the figure) as fresh processes, for each
+    of `CLI_VARIANTS`: first with an empty numba cache (``NUMBA_CACHE_DIR`` a new temporary
+    directory: a fresh install), then `repeat` warm runs from the cache the first one wrote
+    (one variant after the other within a round, so load drift hits them alike)."""
     map_path = MOVINGAI / "Berlin_0_512.map"
-    with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(REPO))
-        runs = []
+    status = subprocess.run([sys.executable, "-c", "from planner import _aot; "
+                             "print(_aot.status())"], capture_output=True, text=True,
+                            env=dict(os.environ, PYTHONPATH=str(REPO)), check=True)
+    runs: dict[str, list[dict]] = {name: [] for name in CLI_VARIANTS}
+    with contextlib.ExitStack() as stack:
+        envs = {}
+        for name in CLI_VARIANTS:
+            cache = stack.enter_context(tempfile.TemporaryDirectory(prefix="numba-cold-"))
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(REPO))
+            env.pop(_aot.DISABLE_ENV, None)
+            if name != "aot":
+                env[_aot.DISABLE_ENV] = "1"
+            envs[name] = env
         for number in range(1 + repeat):
-            with tempfile.TemporaryDirectory(prefix="plan-out-") as out:
-                argv = cli_command(map_path, Path(out), figure=True)
-                before = resource.getrusage(resource.RUSAGE_CHILDREN)
-                t0 = time.perf_counter()
-                done = subprocess.run(argv, capture_output=True, text=True, env=env, cwd=REPO,
-                                      check=False)
-                wall = time.perf_counter() - t0
-                after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            if done.returncode != 0:
-                raise SystemExit(f"missionctl plan failed ({done.returncode}): {done.stderr}")
-            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-            runs.append({"wall_s": wall, "cpu_s": cpu, "stderr": done.stderr.strip()[-400:],
-                         "cold": number == 0})
-    cold, cold_cpu = runs[0]["wall_s"], runs[0]["cpu_s"]
-    warm = min(r["wall_s"] for r in runs[1:])
-    warm_cpu = min(r["cpu_s"] for r in runs[1:])
-    return {"map": map_path.name, "argv_tail": cli_command(map_path, Path("OUT"), figure=True)[3:],
-            "cold_s": cold, "warm_s": warm, "cold_over_warm": cold / warm,
-            "cold_cpu_s": cold_cpu, "warm_cpu_s": warm_cpu,
-            "cold_over_warm_cpu": cold_cpu / warm_cpu,
-            "cold_stderr": runs[0]["stderr"], "warm_stderr": runs[-1]["stderr"], "runs": runs}
+            for name in CLI_VARIANTS:
+                if number > 0 and name == "jit_parallel":
+                    continue  # warm, it is the "jit" variant: no compile left to share
+                with tempfile.TemporaryDirectory(prefix="plan-out-") as out:
+                    argv = cli_command(map_path, Path(out), figure=True)
+                    run = _cli_run(argv, envs[name], helper=name == "jit_parallel"
+                                   and number == 0)
+                runs[name].append({**run, "cold": number == 0})
+    warm_of = {"aot": "aot", "jit": "jit", "jit_parallel": "jit"}
+    variants = {}
+    for name, rs in runs.items():
+        cold, warm = rs[0], runs[warm_of[name]][1:]
+        warm_s = min(r["wall_s"] for r in warm)
+        warm_cpu = min(r["cpu_s"] for r in warm)
+        variants[name] = {
+            "what": CLI_VARIANTS[name], "cold_s": cold["wall_s"], "cold_cpu_s": cold["cpu_s"],
+            "warm_s": warm_s, "warm_cpu_s": warm_cpu,
+            "cold_over_warm": cold["wall_s"] / warm_s,
+            "cold_over_warm_cpu": cold["cpu_s"] / warm_cpu,
+            "cold_stderr": cold["stderr"], "runs": rs,
+        }
+    shipped = variants["aot"]
+    return {"map": map_path.name,
+            "argv_tail": cli_command(map_path, Path("OUT"), figure=True)[3:],
+            "aot_status": status.stdout.strip(),
+            **{k: shipped[k] for k in ("cold_s", "warm_s", "cold_over_warm", "cold_cpu_s",
+                                       "warm_cpu_s", "cold_over_warm_cpu", "cold_stderr",
+                                       "runs")},
+            "variants": variants}
 
 
 # --- output ----------------------------------------------------------------------------------
@@ -336,9 +384,29 @@ def markdown(report: dict) -> str:
             f"{cli['warm_s']:.2f} s (best of {len(cli['runs']) - 1}): first / warm = "
             f"{cli['cold_over_warm']:.1f}x; CPU seconds (less sensitive to the other jobs) "
             f"{cli['cold_cpu_s']:.1f} against {cli['warm_cpu_s']:.2f}: "
-            f"{cli['cold_over_warm_cpu']:.1f}x. Its notice on stderr: "
-            + (f"\"{cli['cold_stderr'].splitlines()[0]}\"." if cli["cold_stderr"] else "(none)."),
+            f"{cli['cold_over_warm_cpu']:.1f}x (ahead-of-time kernels: "
+            f"{cli.get('aot_status', '-')}). Its notice on stderr: "
+            + (f"\"{cli['cold_stderr'].splitlines()[0]}\"." if cli["cold_stderr"] else
+               "(none: nothing was compiled)."),
         ]
+        if "variants" in cli:
+            lines += [
+                "",
+                "How the first plan gets its kernels, same run (warm = best warm run of the "
+                "same kernels; `jit_parallel`'s warm is `jit`'s; CPU includes the helper "
+                "process):",
+                "",
+                "| variant | first s | warm s | first / warm | first CPU s | warm CPU s | "
+                "first / warm CPU | first / JIT warm |",
+                "|---|---:|---:|---:|---:|---:|---:|---:|",
+            ]
+            jit_warm = cli["variants"]["jit"]["warm_s"]
+            for name, v in cli["variants"].items():
+                lines.append(
+                    f"| `{name}`: {v['what']} | {v['cold_s']:.2f} | {v['warm_s']:.2f} | "
+                    f"{v['cold_over_warm']:.1f}x | {v['cold_cpu_s']:.2f} | "
+                    f"{v['warm_cpu_s']:.2f} | {v['cold_over_warm_cpu']:.1f}x | "
+                    f"{v['cold_s'] / jit_warm:.1f}x |")
     else:
         lines += ["", f"`missionctl plan` cold against warm: {cli}."]
     return "\n".join(lines) + "\n"

@@ -33,7 +33,7 @@ __all__ = ["DISABLE_ENV", "kernels", "namespace", "status", "uses_aot"]
 
 DISABLE_ENV = "JPS_PLANNER_NO_AOT"
 
-_state: dict[str, Any] = {}
+_state: dict[Any, Any] = {}
 
 
 def host_cpu() -> dict:
@@ -42,14 +42,14 @@ def host_cpu() -> dict:
     from numba.core import config
     from numba.core.codegen import get_host_cpu_features
 
-    return {"name": config.CPU_NAME or llvm.get_host_cpu_name(),
+    return {"name": getattr(config, "CPU_NAME", None) or llvm.get_host_cpu_name(),
             "features": get_host_cpu_features()}
 
 
 def kernel_sources_digest() -> str:
     """SHA-256 over the planner's kernel sources (every ``planner/*.py`` with an ``@njit``
-    decorator, and the signature list): what the extension was built from. After an edit (an editable
-    install's tree) the extension is stale and the JIT kernels run instead."""
+    decorator, and the signature list): what the extension was built from. After an edit
+    (an editable install's tree) the extension is stale and the JIT kernels run instead."""
     here = Path(__file__).resolve().parent
     digest = hashlib.sha256()
     for path in sorted(here.glob("*.py")):

@@ -85,6 +85,7 @@ def setup_kwargs() -> dict:
         """setuptools' build_ext, which also LLVM-compiles the kernels (pycc)."""
 
         failed: ClassVar[set[str]] = set()
+        extensions: list
 
         def build_extension(self, ext) -> None:
             # Always: the extension's inputs are the kernel sources, which build_ext's

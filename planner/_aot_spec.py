@@ -7,8 +7,9 @@ arguments have exactly the types below and the JIT kernel otherwise.
 
 Each signature is the one numba's JIT infers for the calls a plan makes (recorded on the
 bench_cli plan, modes none / uniform / obstacle / local, and on ``plan_path`` over MovingAI
-maps). Arrays are typed writable: the ahead-of-time wrapper does not look at the flag, and
-the kernels never write the arrays the JIT types read-only (it would refuse to compile them).
+maps, where routes through sub-cell passages run `planner._subcell`'s). Arrays are typed
+writable: the ahead-of-time wrapper does not look at the flag, and the kernels never write
+the arrays the JIT types read-only (it would refuse to compile them).
 
 Adding a kernel: its module, its name and its argument types here; nothing else.
 """
@@ -38,7 +39,10 @@ KERNELS: dict[str, dict[str, list[tuple]]] = {
         "_edt_rows": [(I4_2, I4_2, I4_2, I4_2, F8_2, f8, i8, i8)],
     },
     "planner._graph": {
-        "descending_order": [(I4_1, B1)],
+        "descending_order": [(I4_1, B1), (I8_1, B1)],
+        "merge_tree_open": [(i8, i8, F8_1, B1, I8_1, b, f8, b)],
+        "dijkstra_path": [(B1, i8, i8, i8, i8, B1, i8, I4_1)],
+        "bottleneck_between": [(i8, i8, I8_1, i8, i8)],
         "merge_tree_init": [(i8, i8)],
         "merge_tree_seed": [(i8, B1, f8, I4_1, I4_1, B1, I4_1, B1, F8_1, i8, i8)],
         "merge_tree_roots": [(B1, I4_1, B1, I4_1, i8, i8)],

@@ -7,7 +7,8 @@ code from the cache in well under a second. A caller that wants to say so before
 
 The answer comes from numba's own cache index of each kernel a plan uses (the same files
 and the same checks numba applies when it looks for cached code: source file stamp, CPU and
-compiler flags, bytecode hash), so it does not compile or load anything.
+compiler flags, bytecode hash), so it does not compile or load anything. A kernel the install
+compiled ahead of time (`planner._aot`: the extension is built and usable here) needs no cache.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from __future__ import annotations
 import importlib
 from collections.abc import Iterable
 from typing import Any
+
+from planner import _aot
 
 __all__ = ["kernels_cached", "plan_kernels"]
 
@@ -66,8 +69,9 @@ def kernels_cached(dispatchers: Iterable | None = None) -> bool:
     Returns
     -------
     bool
-        False on a fresh install (or after the planner's source changed): the next plan
-        compiles first, tens of seconds once. True when every kernel has a loadable entry.
+        False when the next plan compiles first (tens of seconds once): a fresh install
+        whose ahead-of-time kernels were not built, or after the planner's source changed.
+        True when every kernel is compiled ahead of time or has a loadable cache entry.
         Reads the index files only; nothing is compiled or loaded.
 
     Examples
@@ -77,4 +81,4 @@ def kernels_cached(dispatchers: Iterable | None = None) -> bool:
     True
     """
     chosen = plan_kernels() if dispatchers is None else list(dispatchers)
-    return all(_cached(d) for d in chosen)
+    return all(_aot.uses_aot(d) or _cached(d) for d in chosen)

@@ -42,7 +42,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from planner import _aot
 from planner._graph import bottleneck_between, descending_order, dijkstra_path, merge_tree_open
+
+# Compiled at install when the extension was built (`planner._aot`), else the JIT kernels.
+bottleneck_between, descending_order, dijkstra_path, merge_tree_open = _aot.kernels(
+    bottleneck_between, descending_order, dijkstra_path, merge_tree_open)
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
 _EIGHT = np.ones((3, 3), dtype=bool)

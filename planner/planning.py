@@ -39,7 +39,9 @@ from planner.jps import JumpPointSearch
 from planner.path import GridPath
 from planner.reduction import candidate_indices, reduce_path, reduce_points
 
-descending_order = _aot.kernels(descending_order)  # compiled at install when built
+# Compiled at install when the extension was built (`planner._aot`), else the JIT kernels.
+bottleneck_between, descending_order, dijkstra_path = _aot.kernels(
+    bottleneck_between, descending_order, dijkstra_path)
 
 __all__ = ["plan_path"]
 
