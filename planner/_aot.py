@@ -8,9 +8,7 @@ exactly the types it was built for (`planner._aot_spec`) and the dispatcher othe
 
 The check matters: the extension's wrapper converts any ndarray to the declared array type
 without looking at its dtype, dimensions or strides, so a float array passed where an int
-array is declared would be read as garbage. The checks are generated per signature (one
-``if`` of ``type`` / ``dtype`` / ``ndim`` / contiguity tests), a few hundred nanoseconds a
-call.
+array is declared would be read as garbage. The check is numba's own (see `_guarded`).
 
 The extension is not used (and every kernel runs under the JIT, as before) when it was not
 built (no compiler at install, a numba without ``pycc``), when it was built for another CPU,
@@ -26,8 +24,6 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 __all__ = ["DISABLE_ENV", "kernels", "namespace", "status", "uses_aot"]
 
@@ -100,62 +96,71 @@ def status() -> str:
     return _state["status"]
 
 
-def _array_check(name: str, ty, consts: dict) -> str:
-    from numba.np import numpy_support
-
-    dtype = f"_d{len(consts)}"
-    consts[dtype] = numpy_support.as_dtype(ty.dtype)
-    flag = {"C": "c_contiguous", "F": "f_contiguous"}.get(ty.layout)
-    check = (f"type({name}) is _ndarray and ({name}.dtype is {dtype} or {name}.dtype == "
-             f"{dtype}) and {name}.ndim == {ty.ndim}")
-    return check + (f" and {name}.flags.{flag}" if flag else "")
-
-
-def _check(name: str, ty, consts: dict) -> str:
-    """A Python expression true when `name` is typed `ty` by numba's dispatcher."""
+def _matches(value, ty) -> bool:
+    """Whether numba's dispatcher types `value` as `ty`, read-only arrays included (the
+    extension's code only reads them: see `planner._aot_spec`)."""
     from numba.core import types
+    from numba.core.typing.typeof import Purpose, typeof
 
-    if isinstance(ty, types.Array):
-        return _array_check(name, ty, consts)
-    if ty == types.boolean:
-        return f"type({name}) in _bools"
-    if ty == types.int64:
-        return f"type({name}) in _ints"
-    if ty == types.float64:
-        return f"type({name}) in _floats"
-    raise TypeError(f"no ahead-of-time argument check for {ty}")
+    try:
+        got = typeof(value, Purpose.argument)
+    except (ValueError, TypeError):
+        return False
+    if isinstance(got, types.Array) and not got.mutable:
+        got = got.copy(readonly=False)
+    return got == ty
 
 
 def _guarded(dispatcher, compiled: list[tuple[tuple, Callable]]) -> Callable:
     """A function with `dispatcher`'s parameters that calls the first of `compiled`
-    (``(argument types, ahead-of-time function)``) whose types the arguments have, else
-    `dispatcher`."""
+    (``(argument types, ahead-of-time function)``) whose types numba's dispatcher would give
+    the arguments, else `dispatcher`.
+
+    The types are decided the way the dispatcher decides them: by numba's fingerprint of the
+    arguments (its C ``compute_fingerprint``: dtype, dimensions, layout, flags of an array;
+    the kind of a scalar), the first time a fingerprint is seen by `numba.typeof` itself;
+    after that a dictionary lookup, ~0.3 µs a call.
+    """
     import inspect
+
+    from numba._dispatcher import compute_fingerprint
 
     params = list(inspect.signature(dispatcher.py_func).parameters.values())
     names = [p.name for p in params]
-    consts: dict[str, Any] = {
-        "_jit": dispatcher, "_ndarray": np.ndarray, "_bools": (bool, np.bool_),
-        "_ints": (int, np.int64), "_floats": (float, np.float64),
-    }
-    head = ", ".join(
-        p.name if p.default is inspect.Parameter.empty else f"{p.name}=_default_{p.name}"
-        for p in params)
-    consts.update({f"_default_{p.name}": p.default for p in params
-                   if p.default is not inspect.Parameter.empty})
-    call = ", ".join(names)
-    lines = [f"def {dispatcher.__name__}({head}):"]
-    for n, (args, function) in enumerate(compiled):
+    for args, _ in compiled:
         if len(args) != len(names):
             raise TypeError(f"{dispatcher.__name__}: {len(args)} types for {len(names)} "
                             "parameters")
-        consts[f"_aot{n}"] = function
-        checks = " and ".join(_check(name, ty, consts) for name, ty in zip(names, args,
-                                                                            strict=True))
-        lines += [f"    if {checks}:", f"        return _aot{n}({call})"]
-    lines.append(f"    return _jit({call})")
-    scope: dict[str, Any] = dict(consts)
-    exec("\n".join(lines), scope)  # generated from the types only
+    seen: dict[bytes, Callable] = {}
+
+    def decide(key: bytes, values: tuple) -> Callable:
+        chosen = next((function for args, function in compiled
+                       if all(_matches(v, ty) for v, ty in zip(values, args, strict=True))),
+                      dispatcher)
+        seen[key] = chosen
+        return chosen
+
+    scope: dict[str, Any] = {"_fp": compute_fingerprint, "_seen": seen, "_decide": decide,
+                             "_jit": dispatcher}
+    scope.update({f"_default_{p.name}": p.default for p in params
+                  if p.default is not inspect.Parameter.empty})
+    head = ", ".join(
+        p.name if p.default is inspect.Parameter.empty else f"{p.name}=_default_{p.name}"
+        for p in params)
+    call = ", ".join(names)
+    source = "\n".join([
+        f"def {dispatcher.__name__}({head}):",
+        f"    args = ({call},)",
+        "    try:",
+        "        key = _fp(args)",
+        "    except Exception:",  # a value numba has no fingerprint for: let numba say
+        "        return _jit(*args)",
+        "    function = _seen.get(key)",
+        "    if function is None:",
+        "        function = _decide(key, args)",
+        "    return function(*args)",
+    ])
+    exec(source, scope)  # generated from the parameter names only
     wrapper = scope[dispatcher.__name__]
     wrapper.__doc__ = dispatcher.__doc__
     wrapper.__wrapped__ = dispatcher
