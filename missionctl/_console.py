@@ -339,9 +339,10 @@ class StageProgress:
 def compile_notice(console: Console) -> Iterator[object]:
     """Say once, on stderr, when numba starts compiling (a fresh install's first run).
 
-    The planner's kernels are ``@njit(cache=True)``: the first run compiles them, 35-55 s on 2 cores
-    with nothing else to show; later runs load them from the on-disk cache, and numba then
-    fires no ``numba:compile`` event, so nothing is printed.
+    The planner's kernels are ``@njit(cache=True)``: without the install's ahead-of-time build
+    (`planner._aot`) the first run compiles them, 35-55 s on 2 cores with nothing else to show;
+    with it, or once they are in numba's on-disk cache, numba fires no ``numba:compile`` event,
+    so nothing is printed.
     """
     if console.verbosity < NORMAL:
         yield None

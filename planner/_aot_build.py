@@ -54,19 +54,50 @@ def _constant(text: str):
 
 
 @contextlib.contextmanager
-def host_features():
-    """Compile for the host's exact feature set, as the JIT does. pycc passes only the CPU's
-    name to LLVM, which then assumes every feature of that model; a virtual machine may hide
-    some (AVX-512 on a server model) and the code would stop on an illegal instruction."""
-    from numba.core import codegen
+def aot_codegen():
+    """Two corrections to pycc's code generation, for the duration of a build (numba's classes
+    are patched and restored; the JIT is not touched):
 
-    cls = codegen.AOTCPUCodegen
-    saved = cls._customize_tm_features
-    cls._customize_tm_features = lambda self: self._get_host_cpu_features()
+    - compile for the host's exact feature set, as the JIT does. pycc passes only the CPU's
+      name to LLVM, which then assumes every feature of that model; a virtual machine may hide
+      some (AVX-512 on a server model) and the code would stop on an illegal instruction;
+    - unpickle each constant the wrapper needs once per process. Returning an array needs
+      the ``ndarray`` class, which numba stores pickled; its JIT memoises the unpickling, but
+      the pycc build of ``numba_unpickle`` calls ``pickle.loads`` every time, ~0.8 µs for
+      each array a kernel returns (a plan's kernels return dozens). Here the generated code
+      keeps the object in a global after the first call.
+    """
+    from llvmlite import ir
+    from numba.core import cgutils, codegen, pythonapi
+
+    features_cls, api_cls = codegen.AOTCPUCodegen, pythonapi.PythonAPI
+    saved_features, saved_unserialize = features_cls._customize_tm_features, api_cls.unserialize
+
+    def unserialize_once(self, structptr):
+        if not isinstance(structptr, ir.GlobalVariable):
+            return saved_unserialize(self, structptr)
+        name = f"{structptr.name}.unpickled"
+        try:
+            slot = self.module.get_global(name)
+        except KeyError:
+            slot = ir.GlobalVariable(self.module, self.pyobj, name=name)
+            slot.linkage = "internal"
+            slot.initializer = ir.Constant(self.pyobj, None)
+        with self.builder.if_then(cgutils.is_null(self.builder, self.builder.load(slot)),
+                                  likely=False):
+            # The slot keeps the new reference for the rest of the process.
+            self.builder.store(saved_unserialize(self, structptr), slot)
+        obj = self.builder.load(slot)
+        self.incref(obj)  # the caller's reference, as unserialize returns a new one
+        return obj
+
+    features_cls._customize_tm_features = lambda self: self._get_host_cpu_features()
+    api_cls.unserialize = unserialize_once
     try:
         yield
     finally:
-        cls._customize_tm_features = saved
+        features_cls._customize_tm_features = saved_features
+        api_cls.unserialize = saved_unserialize
 
 
 def setup_kwargs() -> dict:
@@ -92,7 +123,7 @@ def setup_kwargs() -> dict:
             # timestamp check does not know about.
             self.force = True
             try:
-                with host_features():
+                with aot_codegen():
                     ext._prepare_object_files(self)  # the kernels' object file
                 super().build_extension(ext)
             except Exception as exc:  # any failure: install without it
@@ -129,7 +160,7 @@ def main(argv: list[str]) -> int:
     if argv:
         cc.output_dir = argv[0]
     cc.verbose = True
-    with host_features():
+    with aot_codegen():
         cc.compile()
     print(f"wrote {cc.output_file} in {cc.output_dir}")
     return 0
