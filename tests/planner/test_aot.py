@@ -218,3 +218,24 @@ def test_the_extension_is_not_used_when_built_from_other_sources(monkeypatch):
 def test_the_environment_switch_turns_the_extension_off(monkeypatch, value):
     monkeypatch.setenv(_aot.DISABLE_ENV, value)
     assert _aot._load() == (None, f"disabled by ${_aot.DISABLE_ENV}")
+
+
+def test_returning_arrays_changes_reference_counts_as_the_jit_does():
+    # The build keeps each unpickled constant (the ndarray class) in a global after its first
+    # use (`planner._aot_build.aot_codegen`); calls must take and give back references as
+    # numba's JIT does (which itself leaves one on the ndarray class per array it returns).
+    from planner import _graph
+
+    def deltas(kernel) -> tuple[int, int]:
+        kernel(4, 3)
+        before = sys.getrefcount(np.ndarray), sys.getrefcount(np.dtype(np.int32))
+        for _ in range(500):
+            arrays = kernel(4, 3)
+        assert len(arrays) == 6 and all(type(a) is np.ndarray for a in arrays)
+        del arrays
+        return (sys.getrefcount(np.ndarray) - before[0],
+                sys.getrefcount(np.dtype(np.int32)) - before[1])
+
+    aot = _aot.kernels(_graph.merge_tree_init)
+    assert aot is not _graph.merge_tree_init
+    assert deltas(aot) == deltas(_graph.merge_tree_init)
