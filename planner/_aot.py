@@ -12,7 +12,9 @@ array is declared would be read as garbage. The check is numba's own (see `_guar
 
 The extension is not used (and every kernel runs under the JIT, as before) when it was not
 built (no compiler at install, a numba without ``pycc``), when it was built for another CPU,
-or with ``JPS_PLANNER_NO_AOT=1`` in the environment. `status` says which.
+with another numba or from other kernel sources (an editable tree edited since the install;
+``pip install -e .`` rebuilds it), or with ``JPS_PLANNER_NO_AOT=1`` in the environment.
+`status` says which.
 """
 
 from __future__ import annotations
@@ -187,7 +189,13 @@ def _prefer(dispatcher) -> Callable:
     if not compiled:
         return dispatcher
     if key not in _state:
-        _state[key] = _guarded(dispatcher, compiled)
+        try:
+            _state[key] = _guarded(dispatcher, compiled)
+        except TypeError:
+            # The kernel's parameters changed since `planner._aot_spec` was written (the
+            # extension is then stale as well): the JIT kernel, and tests/planner/test_aot.py
+            # fails until the list is updated.
+            _state[key] = dispatcher
     return _state[key]
 
 

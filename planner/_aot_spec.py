@@ -11,7 +11,10 @@ maps, where routes through sub-cell passages run `planner._subcell`'s). Arrays a
 writable: the ahead-of-time wrapper does not look at the flag, and the kernels never write
 the arrays the JIT types read-only (it would refuse to compile them).
 
-Adding a kernel: its module, its name and its argument types here; nothing else.
+Adding a kernel: its module, its name and its argument types here, and its Python callers
+take it through `planner._aot.kernels` (or ``namespace``). Changing a kernel's parameters:
+change its line here too; until then the build fails or the plan runs it under the JIT, and
+``tests/planner/test_aot.py`` says so.
 """
 
 from __future__ import annotations
