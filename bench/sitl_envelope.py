@@ -29,7 +29,10 @@ Each corner is measured in a window from half-way along its incoming leg to half
 outgoing leg (legs are 12 m, or 4 s of flight when longer). Usage::
 
     python bench/sitl_envelope.py                       # PX4: the envelope, the table
-    python bench/sitl_envelope.py --firmware ardupilot  # ArduCopter (no loopback comparison)
+    python bench/sitl_envelope.py --firmware ardupilot  # ArduCopter
+
+Both also fly every recorded mission again on the loopback's simulated vehicle and write the
+differences to ``bench/results/sitl_vs_loopback.json`` (one section per firmware).
 """
 
 from __future__ import annotations
@@ -189,6 +192,7 @@ def small_radius_metrics(doc: dict) -> dict:
 def recorded_mission(doc: dict):
     """The mission a track was flown with, rebuilt from its rows (friendly model -> items)."""
     from missions import ChangeSpeed, Land, Takeoff, Waypoint, to_item
+    from missions.items import Frame, MissionItem
 
     lat0, lon0 = doc["home"]["lat_e7"], doc["home"]["lon_e7"]
     items = []
@@ -200,6 +204,10 @@ def recorded_mission(doc: dict):
         elif command == 178:
             action = ChangeSpeed(speed_m_s=p2)
         elif command == 16:
+            if p2 <= 0.01:  # ArduCopter's row 0: home, no acceptance radius of its own
+                items.append(MissionItem(seq=seq, frame=Frame.GLOBAL_INT, command=16,
+                                         x=lat0 + dlat, y=lon0 + dlon, z=z))  # fmt: skip
+                continue
             action = Waypoint(lat_deg=lat, lon_deg=lon, alt_m=z, hold_s=p1,
                               acceptance_radius_m=p2)  # fmt: skip
         elif command == 21:
@@ -210,22 +218,36 @@ def recorded_mission(doc: dict):
     return tuple(items)
 
 
-def loopback_flight(doc: dict):
-    """Fly the recorded mission through the loopback's simulated PX4 (`FlightSimulator`) with
-    the recorded parameters; its `Trajectory` (20 Hz, a fake clock)."""
-    from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator
+def loopback_params(doc: dict):
+    """The loopback's `FlightParams` for a recorded track: its firmware's profile and the
+    parameters the track was flown with (PX4 ``MPC_*`` / ``NAV_ACC_RAD``, ArduCopter
+    ``WPNAV_*`` / ``PSC_*``)."""
+    from mavlink_bridge.loopback.flight import ArduCopterParams, FlightParams
+
+    params = doc["params"]
+    if doc["firmware"] == "ardupilot":
+        nav = ArduCopterParams.from_params(params)
+        return FlightParams(profile="ardupilot", cruise_speed_m_s=nav.wpnav_speed_m_s,
+                            acceptance_radius_m=nav.radius_m, arducopter=nav)  # fmt: skip
+    return FlightParams(profile="px4", cruise_speed_m_s=params["MPC_XY_CRUISE"],
+                        max_speed_m_s=params["MPC_XY_VEL_MAX"],
+                        max_accel_m_s2=params["MPC_ACC_HOR"],
+                        acceptance_radius_m=params["NAV_ACC_RAD"])  # fmt: skip
+
+
+def loopback_flight(doc: dict, params=None):
+    """Fly the recorded mission through the loopback's simulated vehicle (`FlightSimulator`,
+    the track's firmware profile) with the recorded parameters (`loopback_params`, or
+    `params`); its `Trajectory` (20 Hz, a fake clock)."""
+    from mavlink_bridge.loopback.flight import FlightSimulator
     from mavlink_bridge.loopback.transfer import WritableMissionStore
     from missions import HomePosition
 
     home = doc["home"]
-    params = doc["params"]
     sim = FlightSimulator(
         home=HomePosition(lat_deg=home["lat_e7"] / 1e7, lon_deg=home["lon_e7"] / 1e7,
                           alt_amsl_m=home["alt_amsl_m"]),
-        params=FlightParams(profile="px4", cruise_speed_m_s=params["MPC_XY_CRUISE"],
-                            max_speed_m_s=params["MPC_XY_VEL_MAX"],
-                            max_accel_m_s2=params["MPC_ACC_HOR"],
-                            acceptance_radius_m=params["NAV_ACC_RAD"]),
+        params=params or loopback_params(doc),
     )  # fmt: skip
     store = WritableMissionStore()
     store.replace_items(0, recorded_mission(doc))
@@ -245,16 +267,72 @@ def _loopback_corners(doc: dict) -> list[dict]:
     return corner_metrics(points, trajectory.east_m, trajectory.north_m)
 
 
-def _loopback_door_clearance(doc: dict) -> float:
-    """Flown clearance of the recorded wall_door mission on the loopback's simulated PX4."""
+def track_grid(doc: dict):
+    """The occupancy grid a map track was planned on: its ``map`` file, or the door / bend
+    family map (`bench/sitl_tracks.py` ``family_map``) rebuilt from ``family`` and ``cells``."""
+    import tempfile
+
     import planner
+
+    if doc.get("map"):
+        return planner.load_map(REPO / doc["map"], resolution_m=doc["resolution_m"])
+    sys.path.insert(0, str(REPO / "bench"))
+    from sitl_tracks import family_map
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{doc['family']}{doc['cells']}.map"
+        path.write_text(family_map(doc["family"], doc["cells"]))
+        return planner.load_map(path, resolution_m=doc["resolution_m"])
+
+
+def flown_clearance(doc: dict, trajectory=None) -> float:
+    """Exact flown clearance of a map track (wall_door / door / bend) against its map: the
+    loopback's flight of the recorded mission, or `trajectory`."""
     from missionctl.pipeline import trajectory_clearance
     from missions import GeoReference
 
-    grid = planner.load_map(REPO / doc["map"], resolution_m=doc["resolution_m"])
+    grid = track_grid(doc)
     georef = GeoReference(**doc["georef"], home_alt_amsl_m=doc["home"]["alt_amsl_m"])
-    trajectory = loopback_flight(doc)
+    trajectory = trajectory if trajectory is not None else loopback_flight(doc)
     return trajectory_clearance(trajectory, grid, georef, edge="open").min_clearance_m
+
+
+def _loopback_door_clearance(doc: dict) -> float:
+    """Flown clearance of the recorded wall_door mission on the loopback's simulated vehicle."""
+    return flown_clearance(doc)
+
+
+def repeat_spread(firmware: str) -> dict:
+    """Run-to-run spread of the SITL itself: for every case flown more than once (``_run1``,
+    ``...``), the largest difference between two flights of it, per corner (outside, inside)
+    and in flown clearance. What a deterministic model can be asked to match."""
+    groups: dict[str, list[Path]] = {}
+    for path in sorted(TRACKS.glob(f"{firmware}_*.json")):
+        groups.setdefault(re.sub(r"_run\d+$", "", path.stem), []).append(path)
+    corners, clearances = [], []
+    for name, paths in sorted(groups.items()):
+        if len(paths) < 2:
+            continue
+        docs = [json.loads(p.read_text()) for p in paths]
+        if docs[0].get("corners_enu_m"):
+            points = np.asarray(docs[0]["corners_enu_m"], dtype=np.float64)
+            metrics = [corner_metrics(points, *track_enu(d)[1:]) for d in docs]
+            for i, first in enumerate(metrics[0]):
+                spread = max(
+                    abs(m[i][k] - n[i][k]) for m in metrics for n in metrics
+                    for k in ("outside_m", "inside_m")
+                )  # fmt: skip
+                corners.append({"case": name, "turn_deg": first["turn_deg"],
+                                "spread_m": round(spread, 3), "flights": len(docs)})  # fmt: skip
+        else:
+            flown = [d["flown_min_clearance_m"] for d in docs]
+            clearances.append({"case": name, "flown_m": flown,
+                               "spread_m": round(max(flown) - min(flown), 4)})  # fmt: skip
+    return {
+        "corners": corners,
+        "clearance": clearances,
+        "max_corner_spread_m": max((c["spread_m"] for c in corners), default=0.0),
+    }
 
 
 def _turn_entries(pattern: str, straight: list[dict], excluded: list[dict]):
@@ -467,30 +545,53 @@ def build(firmware: str = "px4") -> dict:
     return document
 
 
-def compare_loopback(envelope: dict) -> dict:
-    """The recorded missions flown again on the loopback's simulated PX4: its corner numbers and
-    wall_door clearance next to the SITL's (what fitting the flight model has to close)."""
+def compare_loopback(firmware: str) -> dict:
+    """Every recorded mission of `firmware` flown again on the loopback's simulated vehicle
+    (`loopback_flight`: the firmware's profile and recorded parameters): its corner numbers
+    next to the SITL's, and for map missions the exact flown clearance next to the SITL's.
+    Every track is used, whatever its load (the model is compared with what was flown)."""
     corners = []
-    cache: dict[str, list[dict]] = {}
-    for entry in envelope["corners"]:
-        name = entry["track"]
-        if name not in cache:
-            cache[name] = _loopback_corners(json.loads((TRACKS / name).read_text()))
-        model = next(m for m in cache[name] if m["turn_deg"] == entry["turn_deg"])
-        corners.append(
-            {key: entry[key] for key in ("speed_m_s", "turn_deg", "acceptance_radius_m")}
-            | {f"{key}_sitl": entry[key] for key in ("outside_m", "inside_m")}
-            | {f"{key}_loopback": model[key] for key in ("outside_m", "inside_m")}
+    for path in sorted(TRACKS.glob(f"{firmware}_turns_*.json")) + sorted(
+        TRACKS.glob(f"{firmware}_hold_*.json")
+    ):
+        doc = json.loads(path.read_text())
+        points = np.asarray(doc["corners_enu_m"], dtype=np.float64)
+        sitl = corner_metrics(points, *track_enu(doc)[1:])
+        model = _loopback_corners(doc)
+        for a, b in zip(sitl, model, strict=True):
+            corners.append(
+                {"track": path.name, "speed_m_s": doc["speed_m_s"], "turn_deg": a["turn_deg"],
+                 "acceptance_radius_m": doc["acceptance_radius_m"],
+                 "hold_s": doc.get("hold_s", 0.0), "load_avg_1m_max": doc.get("load_avg_1m_max")}
+                | {f"{k}_sitl": a[k] for k in ("outside_m", "inside_m")}
+                | {f"{k}_loopback": b[k] for k in ("outside_m", "inside_m")}
+            )  # fmt: skip
+    maps = []
+    for path in (sorted(TRACKS.glob(f"{firmware}_wall_door_*.json"))
+                 + sorted(TRACKS.glob(f"{firmware}_door*.json"))
+                 + sorted(TRACKS.glob(f"{firmware}_bend*.json"))):  # fmt: skip
+        doc = json.loads(path.read_text())
+        sitl = doc["flown_min_clearance_m"]
+        model = round(flown_clearance(doc), 4)
+        maps.append(
+            {"track": path.name, "flown_sitl_m": sitl, "flown_loopback_m": model,
+             "difference_m": round(model - sitl, 4), "planned_m": doc["planned_min_clearance_m"],
+             "r_m": doc["drone_radius_m"], "load_avg_1m_max": doc.get("load_avg_1m_max")}
         )  # fmt: skip
-    doors = []
-    for door in envelope["wall_door"]:
-        doc = json.loads((TRACKS / door["track"]).read_text())
-        doors.append(
-            {"track": door["track"], "flown_sitl_m": door["flown_min_clearance_m"],
-             "flown_loopback_m": round(_loopback_door_clearance(doc), 4),
-             "planned_m": door["planned_min_clearance_m"], "r_m": door["drone_radius_m"]}
-        )  # fmt: skip
-    return {"corners": corners, "wall_door": doors}
+    diffs = [abs(c[f"{k}_m_sitl"] - c[f"{k}_m_loopback"]) for c in corners
+             for k in ("outside", "inside")]  # fmt: skip
+    inside = [abs(c["inside_m_sitl"] - c["inside_m_loopback"]) for c in corners]
+    return {
+        "firmware": firmware,
+        "worst_corner_difference_m": round(max(diffs, default=math.nan), 3),
+        "worst_inside_difference_m": round(max(inside, default=math.nan), 3),
+        "worst_clearance_difference_m": round(
+            max((abs(m["difference_m"]) for m in maps), default=math.nan), 3
+        ),
+        "sitl_repeat_spread": repeat_spread(firmware),
+        "corners": corners,
+        "map_missions": maps,
+    }
 
 
 def markdown_tables(envelope: dict) -> str:
@@ -564,23 +665,27 @@ def main(argv=None) -> int:
         print("small radius:", s)
     for d in envelope["wall_door"]:
         print("wall_door:", d)
-    if args.firmware != "px4":
-        # The loopback's flight model is fitted to PX4 only (it flies MAV_CMD_MISSION_START
-        # from the ground); the ArduCopter numbers are the SITL's alone.
-        return 0
-    comparison = compare_loopback(envelope)
+    # The loopback's flight model against the SITL, both firmwares in one file.
     cmp_out = REPO / "bench" / "results" / "sitl_vs_loopback.json"
+    try:
+        results = json.loads(cmp_out.read_text())
+    except (OSError, ValueError):
+        results = {}
+    if "firmware" in results or "corners" in results:
+        results = {}  # the old one-firmware layout
+    comparison = compare_loopback(args.firmware)
+    results[args.firmware] = comparison
     tmp = cmp_out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(comparison, indent=1) + "\n")
+    tmp.write_text(json.dumps(results, indent=1) + "\n")
     tmp.replace(cmp_out)
-    worst = max(
-        (abs(c[f"{k}_m_sitl"] - c[f"{k}_m_loopback"]) for c in comparison["corners"]
-         for k in ("outside", "inside")),
-        default=math.nan,
-    )  # fmt: skip
-    print(f"loopback vs SITL: worst corner difference {worst:.3f} m -> {cmp_out.relative_to(REPO)}")
-    for d in comparison["wall_door"]:
-        print("wall_door loopback:", d)
+    print(f"loopback vs SITL ({args.firmware}): worst corner difference "
+          f"{comparison['worst_corner_difference_m']:.3f} m (inside "
+          f"{comparison['worst_inside_difference_m']:.3f} m), worst flown-clearance difference "
+          f"{comparison['worst_clearance_difference_m']:.3f} m; SITL repeat spread "
+          f"{comparison['sitl_repeat_spread']['max_corner_spread_m']:.3f} m "
+          f"-> {cmp_out.relative_to(REPO)}")  # fmt: skip
+    for d in comparison["map_missions"]:
+        print("map mission loopback:", d)
     return 0
 
 

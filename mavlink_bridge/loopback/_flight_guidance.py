@@ -144,12 +144,22 @@ def integrate(
     if speed > params.max_speed_m_s:
         vel[0] *= params.max_speed_m_s / speed
         vel[1] *= params.max_speed_m_s / speed
+    pos[0] += vel[0] * dt
+    pos[1] += vel[1] * dt
+    integrate_vertical(params, pos, vel, dt, vel_up, armed=armed)
+
+
+def integrate_vertical(
+    params: FlightParams, pos: list[float], vel: list[float], dt: float, vel_up: float,
+    *, armed: bool,
+) -> None:
+    """The vertical part of `integrate` (for navigators that move the vehicle horizontally
+    themselves)."""
+    tau = VELOCITY_TAU_S
     az_limit = 2.0 * params.max_accel_m_s2
     az = max(-az_limit, min(az_limit, (vel_up - vel[2]) / tau))
     vel[2] += az * dt
     vel[2] = max(-params.descent_rate_m_s * 1.2, min(params.climb_rate_m_s * 1.2, vel[2]))
-    pos[0] += vel[0] * dt
-    pos[1] += vel[1] * dt
     pos[2] += vel[2] * dt
     if pos[2] <= 0.0:
         pos[2] = 0.0

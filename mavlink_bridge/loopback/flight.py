@@ -43,12 +43,14 @@ import pymap3d
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._trajectory import Trajectory
 from mavlink_bridge.errors import BridgeValueError
+from mavlink_bridge.loopback._arducopter_nav import ArduCopterNav, ArduCopterParams
 from mavlink_bridge.loopback._flight_guidance import (
     NavTarget,
     at_xy,
     corner_speed,
     hold_velocity,
     integrate,
+    integrate_vertical,
     track_velocity,
     vertical_speed,
 )
@@ -66,6 +68,7 @@ from missions.mission import HomePosition
 
 __all__ = [
     "ARDUCOPTER_MODES",
+    "ArduCopterParams",
     "PX4_MODES",
     "FlightParams",
     "FlightSimulator",
@@ -173,6 +176,12 @@ class FlightParams:
         Simulated seconds between ``GLOBAL_POSITION_INT`` messages (at most one per tick).
     record_period_s : float
         Simulated seconds between trajectory samples.
+    arducopter : ArduCopterParams, optional
+        ``ardupilot`` profile: the navigator's parameters (``WPNAV_*``, ``PSC_*``; ArduPilot's
+        own units through `ArduCopterParams.from_params`). Default: the firmware defaults
+        with ``WPNAV_SPEED`` = `cruise_speed_m_s` and ``WPNAV_RADIUS`` =
+        `acceptance_radius_m`. Waypoints are then flown as ArduCopter flies them (S-curve
+        legs blended at fast waypoints, `mavlink_bridge.loopback._arducopter_nav`).
     """
 
     profile: str = "px4"
@@ -188,6 +197,7 @@ class FlightParams:
     time_scale: float = 1.0
     telemetry_period_s: float = 0.1
     record_period_s: float = 0.05
+    arducopter: ArduCopterParams | None = None
 
     def __post_init__(self) -> None:
         if self.profile not in FIRMWARES:
@@ -250,7 +260,11 @@ class FlightSimulator:
         self._mode_name = self._fw.modes["idle"]
         self._pos = [0.0, 0.0, 0.0]  # east, north, up (metres from home)
         self._vel = [0.0, 0.0, 0.0]
-        self._speed = min(p.cruise_speed_m_s, p.max_speed_m_s)
+        self._speed = min(
+            p.arducopter.wpnav_speed_m_s if p.profile == "ardupilot" and p.arducopter
+            else p.cruise_speed_m_s,
+            p.max_speed_m_s,
+        )
         self._sim_time = 0.0
         self._last_now: float | None = None
         self._accumulator = 0.0
@@ -270,6 +284,13 @@ class FlightSimulator:
         self._samples: list[tuple[float, float, float, float]] = []
         self._reached_log: list[int] = []
         self._items: tuple[MissionItem, ...] = ()
+        # The ArduCopter navigator (S-curve legs) flies the ardupilot profile's waypoints.
+        self._wpnav: ArduCopterNav | None = None
+        if p.profile == "ardupilot":
+            nav = p.arducopter or ArduCopterParams(
+                wpnav_speed_m_s=p.cruise_speed_m_s, wpnav_radius_m=p.acceptance_radius_m
+            )
+            self._wpnav = ArduCopterNav(nav, self._speed)
 
     # -- VehicleModel ------------------------------------------------------------------------
 
@@ -585,6 +606,8 @@ class FlightSimulator:
 
     def _acceptance_radius(self, item: MissionItem | None) -> float:
         p = self.params
+        if self._wpnav is not None:
+            return self._wpnav.p.radius_m
         if self._fw.item_acceptance_radius and item is not None and item.param2 > 0.01:
             return float(item.param2)
         return p.acceptance_radius_m
@@ -665,10 +688,30 @@ class FlightSimulator:
             hold_s=max(hold, 0.0), from_east=e0, from_north=n0,
         )
         target.v_end = self._corner_speed(target)
+        if self._wpnav is not None and kind == "waypoint":
+            self._start_wpnav(target)
         self._target = target
         self._hold_left = None
         if kind == "land" and self._fw.mode_follows_item:
             self._mode_name = self._fw.modes["mission"]
+
+    def _start_wpnav(self, target: NavTarget) -> None:
+        """ArduCopter: the leg to `target`; its corner flown through when the next navigation
+        item is a waypoint and this one has no hold (``ModeAuto::set_next_wp``)."""
+        nav = self._wpnav
+        assert nav is not None
+        nav.speed = self._speed
+        nav.set_destination((target.east, target.north), nav.stop_point(self._pos, self._vel))
+        if target.hold_s > 0:
+            return
+        for item in self._items[target.seq + 1:]:
+            if item.command in (Command.NAV_WAYPOINT, Command.NAV_LOITER_UNLIM):
+                if not (item.x == 0 and item.y == 0):
+                    e, n, _ = self._local(item)
+                    nav.set_destination_next((e, n))
+                return
+            if item.command in _NAV_COMMANDS:
+                return  # land, RTL, takeoff: ArduCopter stops first
 
     def _mark_reached(self, seq: int) -> None:
         if seq >= 0:
@@ -757,13 +800,24 @@ class FlightSimulator:
                     self._advance(missions)
             return
         # Horizontal navigation to the target along the planned segment.
-        vel_xy = track_velocity(self.params, self._pos, self._vel, target, self._speed)
-        self._integrate(dt, vel_xy, vertical_speed(self.params, target.up - u))
-        if target.kind == "rtl":
-            return
-        inside = at_xy(self._pos, target, target.radius) and (
-            abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
-        )
+        nav = self._wpnav
+        if nav is not None and target.kind == "waypoint":
+            nav.update(dt, self._pos, self._vel)
+            integrate_vertical(p, self._pos, self._vel, dt,
+                               vertical_speed(p, target.up - u), armed=self._armed)  # fmt: skip
+            inside = nav.reached and (
+                abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
+            )
+        else:
+            if nav is not None:
+                nav.active = False  # ArduCopter re-initialises from its stopping point
+            vel_xy = track_velocity(self.params, self._pos, self._vel, target, self._speed)
+            self._integrate(dt, vel_xy, vertical_speed(self.params, target.up - u))
+            if target.kind == "rtl":
+                return
+            inside = at_xy(self._pos, target, target.radius) and (
+                abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
+            )
         if target.kind == "waypoint" and inside:
             if target.hold_s <= 0:
                 self._advance(missions)
