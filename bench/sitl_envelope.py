@@ -222,17 +222,18 @@ def loopback_params(doc: dict):
     """The loopback's `FlightParams` for a recorded track: its firmware's profile and the
     parameters the track was flown with (PX4 ``MPC_*`` / ``NAV_ACC_RAD``, ArduCopter
     ``WPNAV_*`` / ``PSC_*``)."""
-    from mavlink_bridge.loopback.flight import ArduCopterParams, FlightParams
+    from mavlink_bridge.loopback.flight import ArduCopterParams, FlightParams, PX4Params
 
     params = doc["params"]
     if doc["firmware"] == "ardupilot":
         nav = ArduCopterParams.from_params(params)
         return FlightParams(profile="ardupilot", cruise_speed_m_s=nav.wpnav_speed_m_s,
                             acceptance_radius_m=nav.radius_m, arducopter=nav)  # fmt: skip
-    return FlightParams(profile="px4", cruise_speed_m_s=params["MPC_XY_CRUISE"],
-                        max_speed_m_s=params["MPC_XY_VEL_MAX"],
-                        max_accel_m_s2=params["MPC_ACC_HOR"],
-                        acceptance_radius_m=params["NAV_ACC_RAD"])  # fmt: skip
+    px4 = PX4Params.from_params(params)
+    return FlightParams(profile="px4", cruise_speed_m_s=px4.mpc_xy_cruise_m_s,
+                        max_speed_m_s=px4.mpc_xy_vel_max_m_s,
+                        max_accel_m_s2=px4.mpc_acc_hor_m_s2,
+                        acceptance_radius_m=px4.nav_acc_rad_m, px4=px4)  # fmt: skip
 
 
 def loopback_flight(doc: dict, params=None):

@@ -50,9 +50,13 @@ class ArduCopterParams:
     psc_velxy_d: float = 0.25
     psc_velxy_filt_hz: float = 5.0  # PSC_VELXY_FLTE, and PSC_VELXY_FLTD for the D term
     atc_input_tc_s: float = 0.15  # ATC_INPUT_TC
-    lag_s: float = 0.33  # the airframe's acceleration lag (attitude loop), fitted to SITL
-    drag_per_s: float = 0.24  # the airframe's linear drag (SITL's frame), fitted to SITL
-    drag_per_m: float = 0.025  # its quadratic drag (per metre: accel = drag_per_m * v^2)
+    lag_s: float = 0.15  # the attitude loop's lag, 1st stage (ATC_INPUT_TC shaping)
+    lag2_s: float = 0.22  # 2nd stage (the angle loop, 1 / ATC_ANG_RLL_P 4.5)
+    # SITL's default frame (libraries/SITL/SIM_Frame.cpp, 3 kg, momentum drag coefficient
+    # 0.2 on 0.385 m^2 of disc, 45 degrees at 15.08 m/s): momentum drag 0.249 v and body
+    # drag 0.0333 v^2 (m/s/s) at hover thrust.
+    drag_per_s: float = 0.249
+    drag_per_m: float = 0.0333
 
     @classmethod
     def from_params(cls, params: dict[str, float]) -> ArduCopterParams:
@@ -103,6 +107,7 @@ class ArduCopterNav:
         self.active = False
         self.track_scalar = 1.0
         self.accel = [0.0, 0.0]  # the airframe's horizontal acceleration (lagged)
+        self.accel1 = [0.0, 0.0]  # after the first lag stage
         self.error = [0.0, 0.0]  # the velocity PID's filtered error, derivative, integrator
         self.derivative = [0.0, 0.0]
         self.integrator = [0.0, 0.0]
@@ -198,6 +203,7 @@ class ArduCopterNav:
             self.integrator[i] = max(-10.0, min(10.0, self.integrator[i]))  # IMAX 1000 cm/s/s
             a_cmd = (target[4 + i] + p.psc_velxy_p * self.error[i] + self.integrator[i]
                      + p.psc_velxy_d * self.derivative[i])  # fmt: skip
-            self.accel[i] += (a_cmd - self.accel[i]) * min(dt / p.lag_s, 1.0)
+            self.accel1[i] += (a_cmd - self.accel1[i]) * min(dt / p.lag_s, 1.0)
+            self.accel[i] += (self.accel1[i] - self.accel[i]) * min(dt / p.lag2_s, 1.0)
             vel[i] += (self.accel[i] - drag * vel[i]) * dt
             pos[i] += vel[i] * dt

@@ -44,6 +44,7 @@ from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._trajectory import Trajectory
 from mavlink_bridge.errors import BridgeValueError
 from mavlink_bridge.loopback._arducopter_nav import ArduCopterNav, ArduCopterParams
+from mavlink_bridge.loopback._px4_nav import PX4Nav, PX4Params
 from mavlink_bridge.loopback._flight_guidance import (
     NavTarget,
     at_xy,
@@ -72,6 +73,7 @@ __all__ = [
     "PX4_MODES",
     "FlightParams",
     "FlightSimulator",
+    "PX4Params",
     "Trajectory",
     "px4_custom_mode",
 ]
@@ -182,6 +184,13 @@ class FlightParams:
         with ``WPNAV_SPEED`` = `cruise_speed_m_s` and ``WPNAV_RADIUS`` =
         `acceptance_radius_m`. Waypoints are then flown as ArduCopter flies them (S-curve
         legs blended at fast waypoints, `mavlink_bridge.loopback._arducopter_nav`).
+    px4 : PX4Params, optional
+        ``px4`` profile: the navigator's parameters (``MPC_*``, ``NAV_ACC_RAD``). Default:
+        the firmware defaults with ``MPC_XY_CRUISE`` = `cruise_speed_m_s`, ``MPC_ACC_HOR``
+        = `max_accel_m_s2`, ``MPC_XY_VEL_MAX`` = `max_speed_m_s` and ``NAV_ACC_RAD`` =
+        `acceptance_radius_m`. Waypoints are then flown as PX4 flies them (trajectory
+        through the acceptance circle and out past the corner,
+        `mavlink_bridge.loopback._px4_nav`).
     """
 
     profile: str = "px4"
@@ -198,6 +207,7 @@ class FlightParams:
     telemetry_period_s: float = 0.1
     record_period_s: float = 0.05
     arducopter: ArduCopterParams | None = None
+    px4: PX4Params | None = None
 
     def __post_init__(self) -> None:
         if self.profile not in FIRMWARES:
@@ -260,11 +270,13 @@ class FlightSimulator:
         self._mode_name = self._fw.modes["idle"]
         self._pos = [0.0, 0.0, 0.0]  # east, north, up (metres from home)
         self._vel = [0.0, 0.0, 0.0]
-        self._speed = min(
-            p.arducopter.wpnav_speed_m_s if p.profile == "ardupilot" and p.arducopter
-            else p.cruise_speed_m_s,
-            p.max_speed_m_s,
-        )
+        if p.profile == "ardupilot" and p.arducopter:
+            cruise = p.arducopter.wpnav_speed_m_s
+        elif p.profile == "px4" and p.px4:
+            cruise = p.px4.mpc_xy_cruise_m_s
+        else:
+            cruise = p.cruise_speed_m_s
+        self._speed = min(cruise, p.max_speed_m_s)
         self._sim_time = 0.0
         self._last_now: float | None = None
         self._accumulator = 0.0
@@ -291,6 +303,12 @@ class FlightSimulator:
                 wpnav_speed_m_s=p.cruise_speed_m_s, wpnav_radius_m=p.acceptance_radius_m
             )
             self._wpnav = ArduCopterNav(nav, self._speed)
+        self._px4nav: PX4Nav | None = None
+        if p.profile == "px4":
+            self._px4nav = PX4Nav(p.px4 or PX4Params(
+                mpc_xy_cruise_m_s=p.cruise_speed_m_s, mpc_xy_vel_max_m_s=p.max_speed_m_s,
+                mpc_acc_hor_m_s2=p.max_accel_m_s2, nav_acc_rad_m=p.acceptance_radius_m,
+            ))  # fmt: skip
 
     # -- VehicleModel ------------------------------------------------------------------------
 
@@ -610,6 +628,8 @@ class FlightSimulator:
             return self._wpnav.p.radius_m
         if self._fw.item_acceptance_radius and item is not None and item.param2 > 0.01:
             return float(item.param2)
+        if self._px4nav is not None:
+            return self._px4nav.p.nav_acc_rad_m
         return p.acceptance_radius_m
 
     def _local(self, item: MissionItem) -> tuple[float, float, float]:
@@ -690,6 +710,8 @@ class FlightSimulator:
         target.v_end = self._corner_speed(target)
         if self._wpnav is not None and kind == "waypoint":
             self._start_wpnav(target)
+        if self._px4nav is not None and kind == "waypoint":
+            self._start_px4nav(target)
         self._target = target
         self._hold_left = None
         if kind == "land" and self._fw.mode_follows_item:
@@ -712,6 +734,18 @@ class FlightSimulator:
                 return
             if item.command in _NAV_COMMANDS:
                 return  # land, RTL, takeoff: ArduCopter stops first
+
+    def _start_px4nav(self, target: NavTarget) -> None:
+        """PX4: the navigator's triplet for `target` (next = the target itself where the
+        vehicle stops: a hold time, or no next position)."""
+        nav = self._px4nav
+        assert nav is not None
+        if not nav.active:
+            nav.start(self._pos, self._vel)
+        following = None if target.hold_s > 0 else self._next_position(target.seq)
+        here = (target.east, target.north)
+        nav.set_triplet((target.from_east, target.from_north), here, following or here,
+                        target.radius, self._speed, self._pos)  # fmt: skip
 
     def _mark_reached(self, seq: int) -> None:
         if seq >= 0:
@@ -808,9 +842,18 @@ class FlightSimulator:
             inside = nav.reached and (
                 abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
             )
+        elif self._px4nav is not None and target.kind == "waypoint":
+            self._px4nav.update(dt, self._pos, self._vel)
+            integrate_vertical(p, self._pos, self._vel, dt,
+                               vertical_speed(p, target.up - u), armed=self._armed)  # fmt: skip
+            inside = at_xy(self._pos, target, target.radius) and (
+                abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
+            )
         else:
             if nav is not None:
                 nav.active = False  # ArduCopter re-initialises from its stopping point
+            if self._px4nav is not None:
+                self._px4nav.active = False
             vel_xy = track_velocity(self.params, self._pos, self._vel, target, self._speed)
             self._integrate(dt, vel_xy, vertical_speed(self.params, target.up - u))
             if target.kind == "rtl":
