@@ -551,14 +551,19 @@ def compare_loopback(firmware: str) -> dict:
     (`loopback_flight`: the firmware's profile and recorded parameters): its corner numbers
     next to the SITL's, and for map missions the exact flown clearance next to the SITL's.
     Every track is used, whatever its load (the model is compared with what was flown)."""
-    corners = []
+    corners: list[dict] = []
+    unfinished: list[dict] = []
     for path in sorted(TRACKS.glob(f"{firmware}_turns_*.json")) + sorted(
         TRACKS.glob(f"{firmware}_hold_*.json")
     ):
         doc = json.loads(path.read_text())
         points = np.asarray(doc["corners_enu_m"], dtype=np.float64)
         sitl = corner_metrics(points, *track_enu(doc)[1:])
-        model = _loopback_corners(doc)
+        try:
+            model = _loopback_corners(doc)
+        except ValueError as error:  # the model circled a corner it could not accept
+            unfinished.append({"track": path.name, "loopback": str(error)})
+            continue
         for a, b in zip(sitl, model, strict=True):
             corners.append(
                 {"track": path.name, "speed_m_s": doc["speed_m_s"], "turn_deg": a["turn_deg"],
@@ -590,6 +595,7 @@ def compare_loopback(firmware: str) -> dict:
             max((abs(m["difference_m"]) for m in maps), default=math.nan), 3
         ),
         "sitl_repeat_spread": repeat_spread(firmware),
+        "loopback_unfinished": unfinished,
         "corners": corners,
         "map_missions": maps,
     }

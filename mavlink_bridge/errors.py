@@ -563,7 +563,8 @@ class FlightCheckError(BridgeError):
     Attributes
     ----------
     reason : str
-        ``"clearance"`` (flown clearance below the drone radius) or ``"unfinished"``.
+        ``"clearance"`` (flown clearance below the drone radius), ``"worst_case"`` (below
+        the builder's reported worst case under the tracking envelope) or ``"unfinished"``.
     clearance_m : float or None
         Minimum flown clearance to the real obstacles.
     radius_m : float or None

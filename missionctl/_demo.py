@@ -19,7 +19,12 @@ from mavlink_bridge.client import upload_mission
 from mavlink_bridge.errors import (
     FlightCheckError,
 )
-from mavlink_bridge.loopback.flight import FlightParams, FlightSimulator
+from mavlink_bridge.loopback.flight import (
+    ArduCopterParams,
+    FlightParams,
+    FlightSimulator,
+    PX4Params,
+)
 from mavlink_bridge.signing import load_key
 from mavlink_bridge.transfer import TransferConfig
 from mavlink_bridge.transfers import CommandTransfer, run_on_link
@@ -37,6 +42,8 @@ from missionctl._transfers import open_link
 from missions import (
     Mission,
 )
+from missions.envelope import load_envelope
+from missions.errors import MissionError
 from missions.items import Command
 from missions.scenario import (
     Scenario,
@@ -44,6 +51,15 @@ from missions.scenario import (
 
 # ---------------------------------------------------------------------------------------------
 # The demo
+
+
+# How far above the builder's worst case (``worst_case_flown_clearance_m``) the simulated
+# flight may come and still agree with it, per firmware profile: the loopback's flight model
+# against the recorded SITL tracks (bench/results/sitl_vs_loopback.json). ArduCopter's lockstep
+# SITL repeats itself to 0.007 m: its model's worst corner error (0.155 m) plus the envelope's
+# look-up rounding to the next measured (speed, turn, radius) cell. PX4 SIH flies the same corner
+# up to 0.92 m differently from one flight to the next: its worst case has to cover that spread.
+AGREEMENT_BAND_M = {"ardupilot": 0.2, "px4": 0.92}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -77,6 +93,8 @@ class DemoReport:
     site_clearance_m : float or None
         On a site map: the flown trajectory's smallest distance to the blocking source
         polygons themselves (shapely), not to the grid's cells.
+    flown_cells : ndarray or None
+        The flown trajectory as fractional cells ``(x, y)``, shape (N, 2).
     """
 
     plan: PlanResult
@@ -96,6 +114,7 @@ class DemoReport:
     profile: str
     faults: dict | None = None
     site_clearance_m: float | None = None
+    flown_cells: np.ndarray | None = None
 
     @property
     def radius_m(self) -> float:
@@ -104,6 +123,22 @@ class DemoReport:
     @property
     def clearance_ok(self) -> bool:
         return self.flown_min_clearance_m >= self.radius_m
+
+    @property
+    def worst_case_m(self) -> float | None:
+        """The builder's worst-case flown clearance under the envelope (None without one)."""
+        return None if self.plan.flown is None else float(self.plan.flown.worst_clearance_m)
+
+    @property
+    def agrees_with_worst_case(self) -> bool | None:
+        """The simulated flight agrees with the builder's worst case: its flown clearance is
+        >= the worst case (1 mm of rounding) and at most `AGREEMENT_BAND_M` above it. None
+        without an envelope."""
+        worst = self.worst_case_m
+        if worst is None:
+            return None
+        gap = self.flown_min_clearance_m - worst
+        return -1e-3 <= gap <= AGREEMENT_BAND_M.get(self.profile, math.inf)
 
     def check(self) -> None:
         """Raise `FlightCheckError` unless the flight finished with clearance >= the radius."""
@@ -120,6 +155,18 @@ class DemoReport:
                 f"{self.radius_m:g} m near cell ({x:.1f}, {y:.1f}): the aircraft would hit an "
                 "obstacle",
                 reason="clearance",
+                clearance_m=self.flown_min_clearance_m,
+                radius_m=self.radius_m,
+                at_xy=self.clearance_at_xy,
+            )
+        worst = self.worst_case_m
+        if worst is not None and self.flown_min_clearance_m < worst - 1e-3:
+            x, y = self.clearance_at_xy
+            raise FlightCheckError(
+                f"the simulated flight came {self.flown_min_clearance_m:.3f} m from an obstacle "
+                f"near cell ({x:.1f}, {y:.1f}), below the reported worst case {worst:.3f} m: "
+                "the mission's guarantee does not hold for the simulated vehicle",
+                reason="worst_case",
                 clearance_m=self.flown_min_clearance_m,
                 radius_m=self.radius_m,
                 at_xy=self.clearance_at_xy,
@@ -148,6 +195,7 @@ class DemoReport:
                 "clearance_at_xy": list(self.clearance_at_xy),
                 "items_reached": list(self.reached),
                 "site_polygon_clearance_m": finite_or_none(self.site_clearance_m),
+                "agrees_with_worst_case": self.agrees_with_worst_case,
             },
             "figure": str(self.figure),
         }
@@ -192,13 +240,21 @@ class DemoReport:
             f"{self.radius_m:g} m: {verdict}"
         )
         if p.flown is not None:
-            # The loopback flies a point-mass model, not PX4's recorded deviations: the
-            # guarantee is the worst case under the envelope, which the simulation must not
-            # undercut.
+            # The loopback flies the firmware's navigator (README "Simulated flight"); the
+            # guarantee is the worst case under the envelope, which it must not undercut.
+            gap = self.flown_min_clearance_m - p.flown.worst_clearance_m
+            band = AGREEMENT_BAND_M.get(self.profile, math.inf)
+            if self.agrees_with_worst_case:
+                verdict = f"agrees: {gap:.3f} m above it, within {band:g} m"
+            elif gap < 0:
+                verdict = f"DOES NOT AGREE: the simulated flight is {-gap:.3f} m below it"
+            else:
+                verdict = (f"the simulated flight is {gap:.3f} m above it, more than {band:g} m: "
+                           "the worst case is cautious here")  # fmt: skip
             lines.append(
                 f"worst-case flown clearance under the tracking envelope of "
-                f"{p.flown.envelope_version}: {p.flown.worst_clearance_m:.3f} m (the simulated "
-                "flight above is a point-mass model, not fitted to it)"
+                f"{p.flown.envelope_version}: {p.flown.worst_clearance_m:.3f} m; simulated "
+                f"flight ({self.profile} navigator model) {verdict}"
             )
         else:
             lines.append(
@@ -278,6 +334,25 @@ def _estimated_flight_s(plan: PlanResult) -> float:
     return climb + cruise + corners + holds + rtl + 10.0
 
 
+def _navigator_params(plan, profile: str, cruise_m_s: float, acceptance_m: float) -> dict:
+    """The simulated autopilot's navigator parameters: those the tracking envelope holds for
+    (the mission was built for a vehicle set up so), with the cruise speed and, on
+    ArduCopter, the one WPNAV_RADIUS the builder asks for. Without an envelope: the firmware
+    defaults (`FlightParams`)."""
+    if plan.flown is None:
+        return {}
+    try:
+        envelope = load_envelope(profile)
+    except MissionError:
+        return {}
+    params = dict(envelope.params)
+    if profile == "ardupilot":
+        params.update(WPNAV_SPEED=cruise_m_s * 100.0, WPNAV_RADIUS=acceptance_m * 100.0)
+        return {"arducopter": ArduCopterParams.from_params(params)}
+    params.update(MPC_XY_CRUISE=cruise_m_s)
+    return {"px4": PX4Params.from_params(params)}
+
+
 def run_demo(
     scenario: Scenario,
     out_dir: str | os.PathLike,
@@ -328,6 +403,7 @@ def run_demo(
             max_accel_m_s2=scenario.drone.max_accel_m_s2,
             acceptance_radius_m=acceptance,
             time_scale=time_scale,
+            **_navigator_params(plan, profile, scenario.drone.cruise_speed_m_s, acceptance),
         ),
     )
     link_settings = scenario.link
@@ -386,6 +462,7 @@ def run_demo(
         faults=faults,
         site_clearance_m=None if plan.site is None else plan.site.polygon_clearance_m(
             trajectory.lat_deg, trajectory.lon_deg),
+        flown_cells=cells.reshape(-1, 2),
     )
     if check:
         report.check()

@@ -50,8 +50,11 @@ class ArduCopterParams:
     psc_velxy_d: float = 0.25
     psc_velxy_filt_hz: float = 5.0  # PSC_VELXY_FLTE, and PSC_VELXY_FLTD for the D term
     atc_input_tc_s: float = 0.15  # ATC_INPUT_TC
-    lag_s: float = 0.15  # the attitude loop's lag, 1st stage (ATC_INPUT_TC shaping)
-    lag2_s: float = 0.22  # 2nd stage (the angle loop, 1 / ATC_ANG_RLL_P 4.5)
+    # The attitude loop as two first-order lags (input shaping, ATC_INPUT_TC 0.15 s, and the
+    # angle loop, 1 / ATC_ANG_RLL_P 4.5 = 0.22 s): fitted to the recorded SITL corners, 0.2 s
+    # each (the best of a Nelder-Mead search over both, bench/results/sitl_vs_loopback.json).
+    lag_s: float = 0.2
+    lag2_s: float = 0.2
     # SITL's default frame (libraries/SITL/SIM_Frame.cpp, 3 kg, momentum drag coefficient
     # 0.2 on 0.385 m^2 of disc, 45 degrees at 15.08 m/s): momentum drag 0.249 v and body
     # drag 0.0333 v^2 (m/s/s) at hover thrust.

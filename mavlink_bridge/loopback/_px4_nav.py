@@ -219,6 +219,9 @@ class PX4Nav:
         self.cruise = params.mpc_xy_cruise_m_s
         self.radius = params.nav_acc_rad_m
         self.prev = self.target = self.next = (0.0, 0.0)
+        self.triplet = (self.prev, self.target, self.next)
+        self.closest = (0.0, 0.0)
+        self.state = "none"
         self.max_speed_previous = 0.0
         self.vel_int = [0.0, 0.0]
         self.accel = [0.0, 0.0]
@@ -234,25 +237,43 @@ class PX4Nav:
         self.active = True
 
     def set_triplet(self, prev, target, nxt, radius: float, cruise: float, pos) -> None:
-        """A new navigator triplet: FlightTaskAuto's internal waypoints for it
-        (``_getCurrentState`` / ``_updateInternalWaypoints``)."""
+        """A new navigator triplet (previous, current, next waypoint)."""
         self.radius = radius
         self.cruise = min(cruise, self.p.mpc_xy_vel_max_m_s)
+        self.triplet = (prev, target, nxt)
+        self._internal_waypoints(self._state(pos), pos)
+
+    def _state(self, pos) -> str:
+        """``FlightTaskAuto::_getCurrentState``: where the vehicle is against the triplet."""
+        prev, target, _ = self.triplet
         ux, uy = _unit(target[0] - prev[0], target[1] - prev[1])
-        to_target = (target[0] - pos[0], target[1] - pos[1])
         from_prev = (pos[0] - prev[0], pos[1] - prev[1])
         along = from_prev[0] * ux + from_prev[1] * uy
-        closest = (prev[0] + ux * along, prev[1] + uy * along)
+        self.closest = (prev[0] + ux * along, prev[1] + uy * along)
         if ux == 0.0 and uy == 0.0:
-            self.prev, self.target, self.next = prev, target, nxt
-        elif ux * to_target[0] + uy * to_target[1] < 0.0:  # target behind
-            self.prev, self.target, self.next = (pos[0], pos[1]), target, nxt
-        elif along < 0.0 and math.hypot(*from_prev) > radius:  # previous in front
-            self.prev, self.target, self.next = (pos[0], pos[1]), prev, target
-        elif math.hypot(pos[0] - closest[0], pos[1] - closest[1]) > radius:  # off track
-            self.prev, self.target, self.next = (pos[0], pos[1]), closest, target
+            return "none"
+        if ux * (target[0] - pos[0]) + uy * (target[1] - pos[1]) < 0.0:
+            return "target_behind"
+        if along < 0.0 and math.hypot(*from_prev) > self.radius:
+            return "previous_infront"
+        if math.hypot(pos[0] - self.closest[0], pos[1] - self.closest[1]) > self.radius:
+            return "offtrack"
+        return "none"
+
+    def _internal_waypoints(self, state: str, pos) -> None:
+        """``_updateInternalWaypoints``: fly straight to the target when it is behind, to the
+        previous waypoint when that is still ahead, back to the track when off it."""
+        prev, target, nxt = self.triplet
+        here = (pos[0], pos[1])
+        if state == "target_behind":
+            self.prev, self.target, self.next = here, target, nxt
+        elif state == "previous_infront":
+            self.prev, self.target, self.next = here, prev, target
+        elif state == "offtrack":
+            self.prev, self.target, self.next = here, self.closest, target
         else:
             self.prev, self.target, self.next = prev, target, nxt
+        self.state = state
 
     # -- PositionSmoothing --------------------------------------------------------------
 
@@ -307,6 +328,9 @@ class PX4Nav:
     def update(self, dt: float, pos: list[float], vel: list[float]) -> None:
         """One step: setpoints from the trajectory, then the vehicle (in place)."""
         p = self.p
+        state = self._state(pos)
+        if state != self.state or state == "offtrack":
+            self._internal_waypoints(state, pos)
         for axis in self.axes:
             axis.max_jerk = p.mpc_jerk_auto_m_s3
             axis.max_accel = p.mpc_acc_hor_m_s2

@@ -320,7 +320,8 @@ class SCurve:
         return self.time >= self.time_end() or self.position * self.position >= self.length**2
 
     def speed_along_track(self) -> float:
-        return self.seg[_SEG_CONST][4] if self._valid else 0.0
+        # SCurve::get_speed_along_track: the leg's speed limit, not the speed it reaches.
+        return self.vel_max
 
     def at_time(self, t: float) -> tuple[float, float, float]:
         """Acceleration, velocity and position along the leg at time `t`."""

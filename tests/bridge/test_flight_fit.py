@@ -8,16 +8,20 @@ are checked once more against shapely (distance from the flown line to the block
 squares).
 
 Tolerances are what the model reaches, stated as such (bench/results/sitl_vs_loopback.json
-holds every difference; README "Tracking envelope"):
+holds every difference; README "Simulated flight"):
 
 - ArduCopter: repeat flights differ by <= 0.007 m, so the SITL is a firm target. The model
-  (`_arducopter_nav`: ArduCopter's S-curve navigator, fitted follower) is within 0.12 m on
-  the corner cut (inside) and 0.17 m on the overshoot (outside) of every recorded corner, and
-  0.11 m on the wall_door flown clearance. The issue's 0.05 m is NOT reached (the overshoot
-  and the offset carried into the next leg at 3-10 m/s are underestimated).
+  (`_arducopter_nav`: ArduCopter's S-curve navigator ported, its position controller and SITL's
+  drag; two attitude lags fitted) is within 0.15 m on the corner cut (inside) and 0.16 m on
+  the overshoot (outside) of all 84 recorded corners (RMS 0.061 m), and 0.14 m on the
+  wall_door flown clearance. The issue's 0.05 m is NOT reached: the overshoot and the offset
+  carried into the next leg at 3-10 m/s are underestimated by up to 0.1 m.
 - PX4 SIH: its own run-to-run spread at one corner is up to 0.92 m (`repeat_spread`), so no
-  deterministic model can be held to 0.05 m. The loopback's PX4 model is not fitted: it stays
-  within 1.05 m at the corners and 0.67 m in flown clearance of the low-load flights.
+  deterministic model can be held to 0.05 m. The model (`_px4_nav`: FlightTaskAuto,
+  PositionSmoothing, PositionControl, SIH's drag; nothing fitted) stays within that spread at
+  every corner of the flights that measure the firmware (load < 2.5; 0.91 m worst, RMS
+  0.43 m), and within 0.48 m of their flown clearance: 0.47 m optimistic on door5 r0.55
+  (1 m/s, load 2.1, where SIH wove to 0.443 m, inside r), 0.31 m pessimistic on wall_door r0.5.
 """
 
 from __future__ import annotations
@@ -34,12 +38,12 @@ from shapely.ops import unary_union
 REPO = Path(__file__).resolve().parents[2]
 TRACKS = REPO / "tests" / "data" / "tracks"
 
-AC_INSIDE_TOL_M = 0.125
-AC_OUTSIDE_TOL_M = 0.17
-AC_CLEARANCE_TOL_M = 0.11
+AC_INSIDE_TOL_M = 0.15
+AC_OUTSIDE_TOL_M = 0.16
+AC_CLEARANCE_TOL_M = 0.14
 PX4_SPREAD_M = 0.92  # the SITL's own largest run-to-run corner difference (repeat flights)
-PX4_CORNER_TOL_M = 1.05
-PX4_CLEARANCE_TOL_M = 0.67
+PX4_CORNER_TOL_M = PX4_SPREAD_M
+PX4_CLEARANCE_TOL_M = 0.48
 
 
 def _bench():
