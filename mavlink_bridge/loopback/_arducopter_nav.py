@@ -70,7 +70,8 @@ class ArduCopterParams:
                  "WPNAV_JERK": ("wpnav_jerk_m_s3", 1.0), "PSC_POSXY_P": ("psc_posxy_p", 1.0),
                  "PSC_VELXY_P": ("psc_velxy_p", 1.0),
                  "PSC_VELXY_I": ("psc_velxy_i", 1.0), "PSC_VELXY_D": ("psc_velxy_d", 1.0),
-                 "PSC_VELXY_FLTE": ("psc_velxy_filt_hz", 1.0), "ATC_INPUT_TC": ("atc_input_tc_s", 1.0)}  # fmt: skip
+                 "PSC_VELXY_FLTE": ("psc_velxy_filt_hz", 1.0),
+                 "ATC_INPUT_TC": ("atc_input_tc_s", 1.0)}  # fmt: skip
         values = {field: float(params[name]) * k for name, (field, k) in scale.items()
                   if name in params}  # fmt: skip
         return cls(**values)
@@ -81,7 +82,9 @@ class ArduCopterParams:
 
     @property
     def corner_accel_m_s2(self) -> float:
-        return self.wpnav_accel_c_m_s2 if self.wpnav_accel_c_m_s2 > 0 else 2.0 * self.wpnav_accel_m_s2
+        if self.wpnav_accel_c_m_s2 > 0:
+            return self.wpnav_accel_c_m_s2
+        return 2.0 * self.wpnav_accel_m_s2
 
     @property
     def jerk_m_s3(self) -> float:

@@ -71,8 +71,23 @@ class PX4Params:
 class _Axis:
     """``VelocitySmoothing``: one axis of the jerk-limited trajectory (state j, a, v, x)."""
 
-    __slots__ = ("a", "v", "x", "a0", "v0", "x0", "t", "t1", "t2", "t3", "dir", "vel_sp",
-                 "max_jerk", "max_accel", "max_vel")  # fmt: skip
+    __slots__ = (
+        "a",
+        "a0",
+        "dir",
+        "max_accel",
+        "max_jerk",
+        "max_vel",
+        "t",
+        "t1",
+        "t2",
+        "t3",
+        "v",
+        "v0",
+        "vel_sp",
+        "x",
+        "x0",
+    )  # fmt: skip
 
     def __init__(self) -> None:
         self.a = self.v = self.x = 0.0

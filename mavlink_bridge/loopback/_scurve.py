@@ -171,7 +171,8 @@ class SCurve:
         t0, _, _, a0, v0, p0 = self.seg[index - 1]
         if not tj > 0.0:
             return self._add(index, t0, _CONST, j0, a0, v0, p0)
-        return self._add(index, t0 + tj, _CONST, j0, a0 + j0 * tj, v0 + a0 * tj + 0.5 * j0 * tj * tj,
+        return self._add(index, t0 + tj, _CONST, j0, a0 + j0 * tj,
+                         v0 + a0 * tj + 0.5 * j0 * tj * tj,
                          p0 + v0 * tj + 0.5 * a0 * tj * tj + j0 * tj**3 / 6.0)  # fmt: skip
 
     def _incr(self, index: int, tj: float, jm: float) -> int:
@@ -340,7 +341,7 @@ class SCurve:
             kind, jm, tj = _CONST, 0.0, 0.0
         else:
             t0, _, _, a0, v0, p0 = self.seg[pnt - 1]
-            kind, jm = self.seg[pnt][1], self.seg[pnt][2]
+            kind, jm = int(self.seg[pnt][1]), self.seg[pnt][2]
             tj = self.seg[pnt][0] - t0
         _, a, v, p = _javp(kind, t - t0, tj, jm, a0, v0, p0)
         return a, v, max(0.0, p)

@@ -44,7 +44,6 @@ from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._trajectory import Trajectory
 from mavlink_bridge.errors import BridgeValueError
 from mavlink_bridge.loopback._arducopter_nav import ArduCopterNav, ArduCopterParams
-from mavlink_bridge.loopback._px4_nav import PX4Nav, PX4Params
 from mavlink_bridge.loopback._flight_guidance import (
     NavTarget,
     at_xy,
@@ -55,6 +54,7 @@ from mavlink_bridge.loopback._flight_guidance import (
     track_velocity,
     vertical_speed,
 )
+from mavlink_bridge.loopback._px4_nav import PX4Nav, PX4Params
 from mavlink_bridge.loopback.vehicle import (
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_MODE_FLAG_SAFETY_ARMED,
@@ -69,8 +69,8 @@ from missions.mission import HomePosition
 
 __all__ = [
     "ARDUCOPTER_MODES",
-    "ArduCopterParams",
     "PX4_MODES",
+    "ArduCopterParams",
     "FlightParams",
     "FlightSimulator",
     "PX4Params",

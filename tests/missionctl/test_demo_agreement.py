@@ -74,7 +74,7 @@ def test_demo_simulated_flight_agrees_with_the_reported_worst_case(tmp_path, fir
 def test_px4_wall_door_is_refused_rather_than_flown_below_its_worst_case(tmp_path, door):
     # PX4 SIH strays 0.5 m at the door's 79-degree corner: no mission keeps r there, so
     # there is no simulated flight to disagree with; the builder refuses (exit 3).
-    with pytest.raises(MissionError, match="PX4 1.15.2"):
+    with pytest.raises(MissionError, match=r"PX4 1\.15\.2"):
         run_demo(_scenario("px4", door), tmp_path, time_scale=200.0)
 
 
