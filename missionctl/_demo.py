@@ -345,12 +345,20 @@ def _navigator_params(plan, profile: str, cruise_m_s: float, acceptance_m: float
         envelope = load_envelope(profile)
     except MissionError:
         return {}
-    params = dict(envelope.params)
-    if profile == "ardupilot":
-        params.update(WPNAV_SPEED=cruise_m_s * 100.0, WPNAV_RADIUS=acceptance_m * 100.0)
-        return {"arducopter": ArduCopterParams.from_params(params)}
+    return _NAVIGATOR_PARAMS[profile](dict(envelope.params), cruise_m_s, acceptance_m)
+
+
+def _arducopter_params(params: dict, cruise_m_s: float, acceptance_m: float) -> dict:
+    params.update(WPNAV_SPEED=cruise_m_s * 100.0, WPNAV_RADIUS=acceptance_m * 100.0)
+    return {"arducopter": ArduCopterParams.from_params(params)}
+
+
+def _px4_params(params: dict, cruise_m_s: float, acceptance_m: float) -> dict:
     params.update(MPC_XY_CRUISE=cruise_m_s)
     return {"px4": PX4Params.from_params(params)}
+
+
+_NAVIGATOR_PARAMS = {"ardupilot": _arducopter_params, "px4": _px4_params}
 
 
 def run_demo(

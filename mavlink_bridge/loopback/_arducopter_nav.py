@@ -105,6 +105,7 @@ class ArduCopterNav:
     def __init__(self, params: ArduCopterParams, speed_m_s: float) -> None:
         self.p = params
         self.speed = speed_m_s
+        self.cruise_m_s = speed_m_s
         self.prev, self.this, self.next = SCurve(), SCurve(), SCurve()
         self.origin = (0.0, 0.0)
         self.destination = (0.0, 0.0)

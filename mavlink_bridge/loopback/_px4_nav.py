@@ -232,6 +232,7 @@ class PX4Nav:
         self.axes = (_Axis(), _Axis())
         self.active = False
         self.cruise = params.mpc_xy_cruise_m_s
+        self.cruise_m_s = params.mpc_xy_cruise_m_s  # the speed before any DO_CHANGE_SPEED
         self.radius = params.nav_acc_rad_m
         self.prev = self.target = self.next = (0.0, 0.0)
         self.triplet = (self.prev, self.target, self.next)

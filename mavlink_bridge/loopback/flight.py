@@ -33,7 +33,7 @@ obstacles of the map.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
 
@@ -233,6 +233,27 @@ class FlightParams:
             raise BridgeValueError("FlightParams.disarm_after_land_s must be >= 0")
 
 
+def _arducopter_navigator(p: FlightParams) -> ArduCopterNav:
+    params = p.arducopter or ArduCopterParams(
+        wpnav_speed_m_s=p.cruise_speed_m_s, wpnav_radius_m=p.acceptance_radius_m
+    )
+    return ArduCopterNav(params, min(params.wpnav_speed_m_s, p.max_speed_m_s))
+
+
+def _px4_navigator(p: FlightParams) -> PX4Nav:
+    return PX4Nav(p.px4 or PX4Params(
+        mpc_xy_cruise_m_s=p.cruise_speed_m_s, mpc_xy_vel_max_m_s=p.max_speed_m_s,
+        mpc_acc_hor_m_s2=p.max_accel_m_s2, nav_acc_rad_m=p.acceptance_radius_m,
+    ))  # fmt: skip
+
+
+# Each profile's waypoint navigator (what its firmware's source does, see the modules).
+_NAVIGATORS: dict[str, Callable[[FlightParams], ArduCopterNav | PX4Nav]] = {
+    "ardupilot": _arducopter_navigator,
+    "px4": _px4_navigator,
+}
+
+
 class _Phase(Enum):
     IDLE = "idle"  # on the ground or hovering, nothing to execute
     MISSION = "mission"  # executing mission items
@@ -270,13 +291,12 @@ class FlightSimulator:
         self._mode_name = self._fw.modes["idle"]
         self._pos = [0.0, 0.0, 0.0]  # east, north, up (metres from home)
         self._vel = [0.0, 0.0, 0.0]
-        if p.profile == "ardupilot" and p.arducopter:
-            cruise = p.arducopter.wpnav_speed_m_s
-        elif p.profile == "px4" and p.px4:
-            cruise = p.px4.mpc_xy_cruise_m_s
-        else:
-            cruise = p.cruise_speed_m_s
-        self._speed = min(cruise, p.max_speed_m_s)
+        # The firmware's navigator flies the waypoints (`_NAVIGATORS`): ArduCopter's S-curve
+        # legs or PX4's position smoothing; its parameters set the starting cruise speed.
+        navigator = _NAVIGATORS[p.profile](p)
+        self._wpnav = navigator if isinstance(navigator, ArduCopterNav) else None
+        self._px4nav = navigator if isinstance(navigator, PX4Nav) else None
+        self._speed = min(navigator.cruise_m_s, p.max_speed_m_s)
         self._sim_time = 0.0
         self._last_now: float | None = None
         self._accumulator = 0.0
@@ -296,19 +316,6 @@ class FlightSimulator:
         self._samples: list[tuple[float, float, float, float]] = []
         self._reached_log: list[int] = []
         self._items: tuple[MissionItem, ...] = ()
-        # The ArduCopter navigator (S-curve legs) flies the ardupilot profile's waypoints.
-        self._wpnav: ArduCopterNav | None = None
-        if p.profile == "ardupilot":
-            nav = p.arducopter or ArduCopterParams(
-                wpnav_speed_m_s=p.cruise_speed_m_s, wpnav_radius_m=p.acceptance_radius_m
-            )
-            self._wpnav = ArduCopterNav(nav, self._speed)
-        self._px4nav: PX4Nav | None = None
-        if p.profile == "px4":
-            self._px4nav = PX4Nav(p.px4 or PX4Params(
-                mpc_xy_cruise_m_s=p.cruise_speed_m_s, mpc_xy_vel_max_m_s=p.max_speed_m_s,
-                mpc_acc_hor_m_s2=p.max_accel_m_s2, nav_acc_rad_m=p.acceptance_radius_m,
-            ))  # fmt: skip
 
     # -- VehicleModel ------------------------------------------------------------------------
 
