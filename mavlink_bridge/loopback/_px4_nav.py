@@ -218,6 +218,37 @@ def _max_speed_from_distance(jerk: float, accel: float, distance: float, final: 
     return max(0.5 * (-b + math.sqrt(max(b * b - 4.0 * c, 0.0))), final)
 
 
+def _start_speed(start, target, nxt, exit_speed: float, *, accept_radius: float, accel: float,
+                 jerk: float, max_speed: float, radius_scale: float) -> float:
+    """``computeStartXYSpeedFromWaypoints`` (``TrajectoryConstraints.hpp``, horizontal)."""
+    d_next = math.hypot(target[0] - nxt[0], target[1] - nxt[1])
+    at_target = 0.0
+    if d_next > 0.001 and not d_next < accept_radius:
+        a = _unit(target[0] - start[0], target[1] - start[1])
+        b = _unit(target[0] - nxt[0], target[1] - nxt[1])
+        alpha = math.acos(max(-1.0, min(1.0, a[0] * b[0] + a[1] * b[1])))
+        alpha = max(0.0, min(math.pi - 1.2e-7, alpha))
+        # computeMaxSpeedInWaypoint: the speed of a circle tangent to both legs at the
+        # acceptance radius, at radius_scale * accel.
+        turn = math.sqrt(max(radius_scale * accel * accept_radius * math.tan(alpha / 2.0), 0.0))
+        at_target = min(turn, exit_speed, max_speed)
+    dist = math.hypot(start[0] - target[0], start[1] - target[1])
+    return min(max_speed, _max_speed_from_distance(jerk, accel, dist, at_target))
+
+
+def xy_speed_from_waypoints(points, *, accept_radius: float, accel: float, jerk: float,
+                            max_speed: float, radius_scale: float) -> float:
+    """``computeXYSpeedFromWaypoints<N>``: the largest speed at ``points[0]`` from which the
+    vehicle can still slow to the speed allowed at each following waypoint."""
+    n = len(points)
+    speed = 0.0
+    for i in range(n - 2, -1, -1):
+        speed = _start_speed(points[i], points[i + 1], points[min(i + 2, n - 1)], speed,
+                             accept_radius=accept_radius, accel=accel, jerk=jerk,
+                             max_speed=max_speed, radius_scale=radius_scale)  # fmt: skip
+    return speed
+
+
 def _unit(x: float, y: float) -> tuple[float, float]:
     n = math.hypot(x, y)
     return (x / n, y / n) if n > 1e-9 else (0.0, 0.0)
@@ -305,29 +336,13 @@ class PX4Nav:
         return (math.hypot(vx, vy) > 0.2 and u[0] * w[0] + u[1] * w[1] < 0.98
                 and math.hypot(*to) > self.radius)  # fmt: skip
 
-    def _speed_from(self, start, target, nxt, exit_speed: float) -> float:
-        p = self.p
-        d_next = math.hypot(target[0] - nxt[0], target[1] - nxt[1])
-        at_target = 0.0
-        if d_next > 0.001 and not d_next < self.radius:
-            a = _unit(target[0] - start[0], target[1] - start[1])
-            b = _unit(target[0] - nxt[0], target[1] - nxt[1])
-            alpha = math.acos(max(-1.0, min(1.0, a[0] * b[0] + a[1] * b[1])))
-            alpha = max(0.0, min(math.pi - 1.2e-7, alpha))
-            turn = math.sqrt(max(p.mpc_xy_traj_p * p.mpc_acc_hor_m_s2 * self.radius
-                                 * math.tan(alpha / 2.0), 0.0))  # fmt: skip
-            at_target = min(turn, exit_speed, self.cruise)
-        dist = math.hypot(start[0] - target[0], start[1] - target[1])
-        speed = _max_speed_from_distance(p.mpc_jerk_auto_m_s3, p.mpc_acc_hor_m_s2, dist, at_target)
-        return min(self.cruise, speed)
-
     def _max_xy_speed(self) -> float:
-        pos = self._traj_pos()
-        points = (pos, self.target, self.next)
-        speed = 0.0
-        for i in (1, 0):
-            speed = self._speed_from(points[i], points[i + 1], points[min(i + 2, 2)], speed)
-        return speed
+        p = self.p
+        return xy_speed_from_waypoints(
+            (self._traj_pos(), self.target, self.next), accept_radius=self.radius,
+            accel=p.mpc_acc_hor_m_s2, jerk=p.mpc_jerk_auto_m_s3, max_speed=self.cruise,
+            radius_scale=p.mpc_xy_traj_p,
+        )  # fmt: skip
 
     def _crossing_point(self) -> tuple[float, float]:
         if not self._is_turning():
