@@ -236,10 +236,11 @@ def loopback_params(doc: dict):
                         acceptance_radius_m=px4.nav_acc_rad_m, px4=px4)  # fmt: skip
 
 
-def loopback_flight(doc: dict, params=None):
+def loopback_flight(doc: dict, params=None, vehicle_params: dict | None = None):
     """Fly the recorded mission through the loopback's simulated vehicle (`FlightSimulator`,
     the track's firmware profile) with the recorded parameters (`loopback_params`, or
-    `params`); its `Trajectory` (20 Hz, a fake clock)."""
+    `params`; then `vehicle_params` set as a ground station would, by name); its
+    `Trajectory` (20 Hz, a fake clock)."""
     from mavlink_bridge.loopback.flight import FlightSimulator
     from mavlink_bridge.loopback.transfer import WritableMissionStore
     from missions import HomePosition
@@ -250,6 +251,8 @@ def loopback_flight(doc: dict, params=None):
                           alt_amsl_m=home["alt_amsl_m"]),
         params=params or loopback_params(doc),
     )  # fmt: skip
+    if vehicle_params:
+        sim.set_vehicle_params(vehicle_params)
     store = WritableMissionStore()
     store.replace_items(0, recorded_mission(doc))
     now = 0.0

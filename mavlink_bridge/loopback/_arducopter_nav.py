@@ -22,6 +22,7 @@ scalar (``_track_dt_scalar``: the target slows when the vehicle falls behind) is
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -62,8 +63,11 @@ class ArduCopterParams:
     drag_per_m: float = 0.0333
 
     @classmethod
-    def from_params(cls, params: dict[str, float]) -> ArduCopterParams:
-        """From ArduPilot parameter names and units; missing names keep the defaults."""
+    def from_params(
+        cls, params: dict[str, float], base: ArduCopterParams | None = None
+    ) -> ArduCopterParams:
+        """From ArduPilot parameter names and units; missing names keep the
+        defaults, or the values of `base`."""
         scale = {"WPNAV_SPEED": ("wpnav_speed_m_s", 0.01), "WPNAV_RADIUS": ("wpnav_radius_m", 0.01),
                  "WPNAV_ACCEL": ("wpnav_accel_m_s2", 0.01),
                  "WPNAV_ACCEL_C": ("wpnav_accel_c_m_s2", 0.01),
@@ -74,7 +78,7 @@ class ArduCopterParams:
                  "ATC_INPUT_TC": ("atc_input_tc_s", 1.0)}  # fmt: skip
         values = {field: float(params[name]) * k for name, (field, k) in scale.items()
                   if name in params}  # fmt: skip
-        return cls(**values)
+        return dataclasses.replace(base, **values) if base is not None else cls(**values)
 
     @property
     def radius_m(self) -> float:

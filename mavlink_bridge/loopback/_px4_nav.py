@@ -25,6 +25,7 @@ and swings wider in turns than its setpoints.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -54,8 +55,11 @@ class PX4Params:
     lag_s: float = 0.1  # the attitude loop's lag
 
     @classmethod
-    def from_params(cls, params: dict[str, float]) -> PX4Params:
-        """From PX4 parameter names; missing names keep the defaults."""
+    def from_params(
+        cls, params: dict[str, float], base: PX4Params | None = None
+    ) -> PX4Params:
+        """From PX4 parameter names; missing names keep the
+        defaults, or the values of `base`."""
         names = {"MPC_XY_CRUISE": "mpc_xy_cruise_m_s", "MPC_XY_VEL_MAX": "mpc_xy_vel_max_m_s",
                  "MPC_ACC_HOR": "mpc_acc_hor_m_s2", "MPC_JERK_AUTO": "mpc_jerk_auto_m_s3",
                  "MPC_XY_TRAJ_P": "mpc_xy_traj_p", "MPC_XY_ERR_MAX": "mpc_xy_err_max_m",
@@ -65,7 +69,7 @@ class PX4Params:
         values = {field: float(params[name]) for name, field in names.items() if name in params}
         if "SIH_KDV" in params:
             values["drag_per_s"] = float(params["SIH_KDV"]) / float(params.get("SIH_MASS", 1.0))
-        return cls(**values)
+        return dataclasses.replace(base, **values) if base is not None else cls(**values)
 
 
 class _Axis:

@@ -430,6 +430,20 @@ class FlightSimulator:
             self._target is not None and self._target.kind == "loiter"
         )
 
+    def set_vehicle_params(self, values: dict[str, float]) -> None:
+        """Apply the vehicle's parameter table (firmware names and units, e.g. what a
+        ``PARAM_SET`` stored: ``{"WPNAV_RADIUS": 200.0}``, ``{"MPC_XY_CRUISE": 3.0}``) to the
+        navigator; names it does not use are ignored. Takes effect from the next waypoint
+        (ArduCopter: the next leg built), as on the firmwares."""
+        if self._wpnav is not None:
+            self._wpnav.p = ArduCopterParams.from_params(values, base=self._wpnav.p)
+            if "WPNAV_SPEED" in values and self._phase is not _Phase.MISSION:
+                self._speed = min(self._wpnav.p.wpnav_speed_m_s, self.params.max_speed_m_s)
+        if self._px4nav is not None:
+            self._px4nav.p = PX4Params.from_params(values, base=self._px4nav.p)
+            if "MPC_XY_CRUISE" in values and self._phase is not _Phase.MISSION:
+                self._speed = min(self._px4nav.p.mpc_xy_cruise_m_s, self.params.max_speed_m_s)
+
     def trajectory(self) -> Trajectory:
         """The flown path so far (see `Trajectory`)."""
         if self._samples:

@@ -154,3 +154,31 @@ def test_loopback_px4_flown_clearance_within_what_the_sitl_supports(name):
     clearance = BENCH.flown_clearance(doc, flown)
     assert clearance == pytest.approx(_shapely_clearance(doc, flown), abs=2e-3)
     assert abs(clearance - doc["flown_min_clearance_m"]) <= PX4_CLEARANCE_TOL_M
+
+
+@pytest.mark.parametrize(
+    ("name", "start", "setting"),
+    [("ardupilot_turns_v5_a2.json", {"wpnav_radius_m": 0.5}, {"WPNAV_RADIUS": 200.0}),
+     ("px4_turns_v2_a1.json", {"mpc_xy_traj_p": 1.0, "mpc_acc_hor_m_s2": 2.0},
+      {"MPC_XY_TRAJ_P": 0.5, "MPC_ACC_HOR": 3.0})],
+)  # fmt: skip
+def test_vehicle_parameters_set_by_name_change_the_flight_as_the_recorded_ones(
+    name, start, setting
+):
+    # A vehicle set up otherwise, then given this flight's parameters by name (as a PARAM_SET
+    # stores them), flies exactly as one built with the recorded parameters.
+    import dataclasses
+
+    doc = _doc(name)
+    wanted = BENCH.loopback_flight(doc)
+    recorded = BENCH.loopback_params(doc)
+    field = "arducopter" if doc["firmware"] == "ardupilot" else "px4"
+    params = dataclasses.replace(
+        recorded, **{field: dataclasses.replace(getattr(recorded, field), **start)}
+    )
+    before = BENCH.loopback_flight(doc, params)
+    assert len(before.east_m) != len(wanted.east_m) or not np.allclose(before.east_m,
+                                                                       wanted.east_m)
+    flown = BENCH.loopback_flight(doc, params, vehicle_params={**setting, "UNUSED_NAME": 1.0})
+    assert len(flown.east_m) == len(wanted.east_m)
+    assert np.allclose(flown.east_m, wanted.east_m) and np.allclose(flown.north_m, wanted.north_m)
