@@ -51,6 +51,7 @@ class ArduCopterParams:
     psc_velxy_d: float = 0.25
     psc_velxy_filt_hz: float = 5.0  # PSC_VELXY_FLTE, and PSC_VELXY_FLTD for the D term
     atc_input_tc_s: float = 0.15  # ATC_INPUT_TC
+    angle_max_deg: float = 30.0  # ANGLE_MAX 3000 cdeg
     # The attitude loop as two first-order lags (input shaping, ATC_INPUT_TC 0.15 s, and the
     # angle loop, 1 / ATC_ANG_RLL_P 4.5 = 0.22 s): fitted to the recorded SITL corners, 0.2 s
     # each (the best of a Nelder-Mead search over both, bench/results/sitl_vs_loopback.json).
@@ -75,10 +76,16 @@ class ArduCopterParams:
                  "PSC_VELXY_P": ("psc_velxy_p", 1.0),
                  "PSC_VELXY_I": ("psc_velxy_i", 1.0), "PSC_VELXY_D": ("psc_velxy_d", 1.0),
                  "PSC_VELXY_FLTE": ("psc_velxy_filt_hz", 1.0),
-                 "ATC_INPUT_TC": ("atc_input_tc_s", 1.0)}  # fmt: skip
+                 "ATC_INPUT_TC": ("atc_input_tc_s", 1.0),
+                 "ANGLE_MAX": ("angle_max_deg", 0.01)}  # fmt: skip
         values = {field: float(params[name]) * k for name, (field, k) in scale.items()
                   if name in params}  # fmt: skip
         return dataclasses.replace(base, **values) if base is not None else cls(**values)
+
+    @property
+    def accel_max_m_s2(self) -> float:
+        """The horizontal acceleration at ANGLE_MAX: g * tan(angle_max_deg)."""
+        return 9.80665 * math.tan(math.radians(self.angle_max_deg))
 
     @property
     def radius_m(self) -> float:
@@ -205,6 +212,7 @@ class ArduCopterNav:
         # and its drag.
         alpha = min(dt / (dt + 1.0 / (2.0 * math.pi * p.psc_velxy_filt_hz)), 1.0)
         drag = p.drag_per_s + p.drag_per_m * math.hypot(vel[0], vel[1])
+        a_cmd = [0.0, 0.0]
         for i in (0, 1):
             v_cmd = target[2 + i] + p.psc_posxy_p * (target[i] - pos[i])
             last = self.error[i]
@@ -212,9 +220,14 @@ class ArduCopterNav:
             self.derivative[i] += ((self.error[i] - last) / dt - self.derivative[i]) * alpha
             self.integrator[i] += self.error[i] * p.psc_velxy_i * dt
             self.integrator[i] = max(-10.0, min(10.0, self.integrator[i]))  # IMAX 1000 cm/s/s
-            a_cmd = (target[4 + i] + p.psc_velxy_p * self.error[i] + self.integrator[i]
-                     + p.psc_velxy_d * self.derivative[i])  # fmt: skip
-            self.accel1[i] += (a_cmd - self.accel1[i]) * min(dt / p.lag_s, 1.0)
+            a_cmd[i] = (target[4 + i] + p.psc_velxy_p * self.error[i] + self.integrator[i]
+                        + p.psc_velxy_d * self.derivative[i])  # fmt: skip
+        # limit_accel_xy: the lean angle limit (ANGLE_MAX) bounds the horizontal acceleration.
+        norm = math.hypot(a_cmd[0], a_cmd[1])
+        if norm > p.accel_max_m_s2:
+            a_cmd = [a * p.accel_max_m_s2 / norm for a in a_cmd]
+        for i in (0, 1):
+            self.accel1[i] += (a_cmd[i] - self.accel1[i]) * min(dt / p.lag_s, 1.0)
             self.accel[i] += (self.accel1[i] - self.accel[i]) * min(dt / p.lag2_s, 1.0)
             vel[i] += (self.accel[i] - drag * vel[i]) * dt
             pos[i] += vel[i] * dt
