@@ -6,22 +6,28 @@ the mission (``MAV_CMD_MISSION_START``, or a mode change to PX4 AUTO.MISSION / A
 and watch it fly: ``GLOBAL_POSITION_INT``, ``MISSION_CURRENT``, ``MISSION_ITEM_REACHED``,
 ``EXTENDED_SYS_STATE`` and the autopilot's ``HEARTBEAT`` with the right modes.
 
-The vehicle is a point mass in a local east/north/up frame at home, with a speed limit and a
-horizontal acceleration limit, tracking the straight segment between consecutive waypoints
-(cross-track correction, so it returns to the planned polyline after a corner) and slowing
-before each corner so that the turn stays inside the acceptance radius. It switches to the next
-waypoint once inside the acceptance radius, as PX4 multicopters do (``param2`` when > 0.01 m,
-else ``NAV_ACC_RAD``); the ``ardupilot`` profile ignores ``param2`` and uses a
-``WPNAV_RADIUS``-like parameter, and holds integer seconds, as ArduCopter does.
-The guidance and point-mass dynamics live in `mavlink_bridge.loopback._flight_guidance`; this module
-is the vehicle: commands, modes, mission sequencing and telemetry.
+The vehicle moves in a local east/north/up frame at home. Waypoints are flown by the
+firmware's own navigator, ported from its source and fed with its parameters: ArduCopter's
+S-curve legs blended at fast waypoints (`mavlink_bridge.loopback._arducopter_nav`,
+`ArduCopterParams`) or PX4's position smoothing through the acceptance circle
+(`mavlink_bridge.loopback._px4_nav`, `PX4Params`), each with its position controller and the
+SITL airframe's drag; README "Simulated flight" says how closely they match recorded SITL
+flights. Takeoff, landing and RTL use a simpler point-mass guidance (speed and acceleration
+limits, `mavlink_bridge.loopback._flight_guidance`). A waypoint is reached as the firmware
+decides: PX4 inside the acceptance radius (``param2`` when > 0.01 m, else ``NAV_ACC_RAD``);
+ArduCopter when its leg's profile is finished (and, before a stop, within ``WPNAV_RADIUS``,
+which it uses for every waypoint), holding integer seconds. This module is the vehicle:
+commands, modes, mission sequencing and telemetry.
 
 Simplifications, on purpose: no wind, sensor noise, battery or failsafes; no auto-disarm
 before takeoff (PX4 ``COM_DISARM_PRFLT``); RTL returns at the current altitude instead of
 climbing to ``RTL_RETURN_ALT`` / ``RTL_ALT`` first (the map is the obstacle layer at cruise
 height, so a straight RTL through obstacles shows up as a clearance failure, which is the
 point); ``MISSION_ITEM_REACHED`` is sent for every item as it completes, DO items included
-(ArduPilot reports navigation items only).
+(ArduPilot reports navigation items only); DO items run when the sequence reaches them
+(ArduPilot starts those after a navigation item as that item starts), and on the
+``ardupilot`` profile a ``DO_CHANGE_SPEED`` applies from the next leg (ArduCopter's mid-leg
+``SCurve::set_speed_max`` is not ported).
 
 Time: the model integrates with a fixed physics step, driven by the clock the autopilot passes
 to `tick`; ``time_scale`` > 1 simulates faster than real time. With a fake clock the flight is
