@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from mavlink_bridge.loopback._scurve import SCurve
@@ -65,7 +66,7 @@ class ArduCopterParams:
 
     @classmethod
     def from_params(
-        cls, params: dict[str, float], base: ArduCopterParams | None = None
+        cls, params: Mapping[str, float], base: ArduCopterParams | None = None
     ) -> ArduCopterParams:
         """From ArduPilot parameter names and units; missing names keep the
         defaults, or the values of `base`."""

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 __all__ = ["PX4Nav", "PX4Params"]
@@ -56,7 +57,7 @@ class PX4Params:
 
     @classmethod
     def from_params(
-        cls, params: dict[str, float], base: PX4Params | None = None
+        cls, params: Mapping[str, float], base: PX4Params | None = None
     ) -> PX4Params:
         """From PX4 parameter names; missing names keep the
         defaults, or the values of `base`."""

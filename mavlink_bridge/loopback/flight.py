@@ -39,7 +39,7 @@ obstacles of the map.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
 
@@ -436,7 +436,7 @@ class FlightSimulator:
             self._target is not None and self._target.kind == "loiter"
         )
 
-    def set_vehicle_params(self, values: dict[str, float]) -> None:
+    def set_vehicle_params(self, values: Mapping[str, float]) -> None:
         """Apply the vehicle's parameter table (firmware names and units, e.g. what a
         ``PARAM_SET`` stored: ``{"WPNAV_RADIUS": 200.0}``, ``{"MPC_XY_CRUISE": 3.0}``) to the
         navigator; names it does not use are ignored. Takes effect from the next waypoint
