@@ -436,6 +436,14 @@ class FlightSimulator:
             self._target is not None and self._target.kind == "loiter"
         )
 
+    @property
+    def navigator_params(self) -> ArduCopterParams | PX4Params:
+        """The parameters the waypoint navigator flies with now."""
+        if self._wpnav is not None:
+            return self._wpnav.p
+        assert self._px4nav is not None
+        return self._px4nav.p
+
     def set_vehicle_params(self, values: Mapping[str, float]) -> None:
         """Apply the vehicle's parameter table (firmware names and units, e.g. what a
         ``PARAM_SET`` stored: ``{"WPNAV_RADIUS": 200.0}``, ``{"MPC_XY_CRUISE": 3.0}``) to the

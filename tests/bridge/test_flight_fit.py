@@ -182,3 +182,20 @@ def test_vehicle_parameters_set_by_name_change_the_flight_as_the_recorded_ones(
     flown = BENCH.loopback_flight(doc, params, vehicle_params={**setting, "UNUSED_NAME": 1.0})
     assert len(flown.east_m) == len(wanted.east_m)
     assert np.allclose(flown.east_m, wanted.east_m) and np.allclose(flown.north_m, wanted.north_m)
+
+
+@pytest.mark.parametrize(
+    ("profile", "override", "field", "value"),
+    [("ardupilot", {"WPNAV_RADIUS": 50.0}, "wpnav_radius_m", 0.5),
+     ("px4", {"MPC_XY_TRAJ_P": 0.8}, "mpc_xy_traj_p", 0.8)],
+)  # fmt: skip
+def test_the_loopback_autopilots_parameter_table_drives_the_navigator(profile, override, field,
+                                                                      value):
+    # LoopbackAutopilot's on_params hands over its table at start and after each PARAM_SET.
+    from mavlink_bridge.loopback import FlightParams, FlightSimulator, LoopbackAutopilot
+    from missions import HomePosition
+
+    sim = FlightSimulator(home=HomePosition(lat_deg=47.0, lon_deg=8.0),
+                          params=FlightParams(profile=profile))  # fmt: skip
+    with LoopbackAutopilot(profile, params=override, on_params=sim.set_vehicle_params):
+        assert getattr(sim.navigator_params, field) == pytest.approx(value)
