@@ -6,22 +6,28 @@ the mission (``MAV_CMD_MISSION_START``, or a mode change to PX4 AUTO.MISSION / A
 and watch it fly: ``GLOBAL_POSITION_INT``, ``MISSION_CURRENT``, ``MISSION_ITEM_REACHED``,
 ``EXTENDED_SYS_STATE`` and the autopilot's ``HEARTBEAT`` with the right modes.
 
-The vehicle is a point mass in a local east/north/up frame at home, with a speed limit and a
-horizontal acceleration limit, tracking the straight segment between consecutive waypoints
-(cross-track correction, so it returns to the planned polyline after a corner) and slowing
-before each corner so that the turn stays inside the acceptance radius. It switches to the next
-waypoint once inside the acceptance radius, as PX4 multicopters do (``param2`` when > 0.01 m,
-else ``NAV_ACC_RAD``); the ``ardupilot`` profile ignores ``param2`` and uses a
-``WPNAV_RADIUS``-like parameter, and holds integer seconds, as ArduCopter does.
-The guidance and point-mass dynamics live in `mavlink_bridge.loopback._flight_guidance`; this module
-is the vehicle: commands, modes, mission sequencing and telemetry.
+The vehicle moves in a local east/north/up frame at home. Waypoints are flown by the
+firmware's own navigator, ported from its source and fed with its parameters: ArduCopter's
+S-curve legs blended at fast waypoints (`mavlink_bridge.loopback._arducopter_nav`,
+`ArduCopterParams`) or PX4's position smoothing through the acceptance circle
+(`mavlink_bridge.loopback._px4_nav`, `PX4Params`), each with its position controller and the
+SITL airframe's drag; README "Simulated flight" says how closely they match recorded SITL
+flights. Takeoff, landing and RTL use a simpler point-mass guidance (speed and acceleration
+limits, `mavlink_bridge.loopback._flight_guidance`). A waypoint is reached as the firmware
+decides: PX4 inside the acceptance radius (``param2`` when > 0.01 m, else ``NAV_ACC_RAD``);
+ArduCopter when its leg's profile is finished (and, before a stop, within ``WPNAV_RADIUS``,
+which it uses for every waypoint), holding integer seconds. This module is the vehicle:
+commands, modes, mission sequencing and telemetry.
 
 Simplifications, on purpose: no wind, sensor noise, battery or failsafes; no auto-disarm
 before takeoff (PX4 ``COM_DISARM_PRFLT``); RTL returns at the current altitude instead of
 climbing to ``RTL_RETURN_ALT`` / ``RTL_ALT`` first (the map is the obstacle layer at cruise
 height, so a straight RTL through obstacles shows up as a clearance failure, which is the
 point); ``MISSION_ITEM_REACHED`` is sent for every item as it completes, DO items included
-(ArduPilot reports navigation items only).
+(ArduPilot reports navigation items only); DO items run when the sequence reaches them
+(ArduPilot starts those after a navigation item as that item starts), and on the
+``ardupilot`` profile a ``DO_CHANGE_SPEED`` applies from the next leg (ArduCopter's mid-leg
+``SCurve::set_speed_max`` is not ported).
 
 Time: the model integrates with a fixed physics step, driven by the clock the autopilot passes
 to `tick`; ``time_scale`` > 1 simulates faster than real time. With a fake clock the flight is
@@ -33,7 +39,7 @@ obstacles of the map.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
 
@@ -43,15 +49,18 @@ import pymap3d
 from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge._trajectory import Trajectory
 from mavlink_bridge.errors import BridgeValueError
+from mavlink_bridge.loopback._arducopter_nav import ArduCopterNav, ArduCopterParams
 from mavlink_bridge.loopback._flight_guidance import (
     NavTarget,
     at_xy,
     corner_speed,
     hold_velocity,
     integrate,
+    integrate_vertical,
     track_velocity,
     vertical_speed,
 )
+from mavlink_bridge.loopback._px4_nav import PX4Nav, PX4Params
 from mavlink_bridge.loopback.vehicle import (
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_MODE_FLAG_SAFETY_ARMED,
@@ -67,8 +76,10 @@ from missions.mission import HomePosition
 __all__ = [
     "ARDUCOPTER_MODES",
     "PX4_MODES",
+    "ArduCopterParams",
     "FlightParams",
     "FlightSimulator",
+    "PX4Params",
     "Trajectory",
     "px4_custom_mode",
 ]
@@ -173,6 +184,19 @@ class FlightParams:
         Simulated seconds between ``GLOBAL_POSITION_INT`` messages (at most one per tick).
     record_period_s : float
         Simulated seconds between trajectory samples.
+    arducopter : ArduCopterParams, optional
+        ``ardupilot`` profile: the navigator's parameters (``WPNAV_*``, ``PSC_*``; ArduPilot's
+        own units through `ArduCopterParams.from_params`). Default: the firmware defaults
+        with ``WPNAV_SPEED`` = `cruise_speed_m_s` and ``WPNAV_RADIUS`` =
+        `acceptance_radius_m`. Waypoints are then flown as ArduCopter flies them (S-curve
+        legs blended at fast waypoints, `mavlink_bridge.loopback._arducopter_nav`).
+    px4 : PX4Params, optional
+        ``px4`` profile: the navigator's parameters (``MPC_*``, ``NAV_ACC_RAD``). Default:
+        the firmware defaults with ``MPC_XY_CRUISE`` = `cruise_speed_m_s`, ``MPC_ACC_HOR``
+        = `max_accel_m_s2`, ``MPC_XY_VEL_MAX`` = `max_speed_m_s` and ``NAV_ACC_RAD`` =
+        `acceptance_radius_m`. Waypoints are then flown as PX4 flies them (trajectory
+        through the acceptance circle and out past the corner,
+        `mavlink_bridge.loopback._px4_nav`).
     """
 
     profile: str = "px4"
@@ -188,6 +212,8 @@ class FlightParams:
     time_scale: float = 1.0
     telemetry_period_s: float = 0.1
     record_period_s: float = 0.05
+    arducopter: ArduCopterParams | None = None
+    px4: PX4Params | None = None
 
     def __post_init__(self) -> None:
         if self.profile not in FIRMWARES:
@@ -211,6 +237,27 @@ class FlightParams:
                                        f" got {value!r}")
         if not (math.isfinite(self.disarm_after_land_s) and self.disarm_after_land_s >= 0):
             raise BridgeValueError("FlightParams.disarm_after_land_s must be >= 0")
+
+
+def _arducopter_navigator(p: FlightParams) -> ArduCopterNav:
+    params = p.arducopter or ArduCopterParams(
+        wpnav_speed_m_s=p.cruise_speed_m_s, wpnav_radius_m=p.acceptance_radius_m
+    )
+    return ArduCopterNav(params, min(params.wpnav_speed_m_s, p.max_speed_m_s))
+
+
+def _px4_navigator(p: FlightParams) -> PX4Nav:
+    return PX4Nav(p.px4 or PX4Params(
+        mpc_xy_cruise_m_s=p.cruise_speed_m_s, mpc_xy_vel_max_m_s=p.max_speed_m_s,
+        mpc_acc_hor_m_s2=p.max_accel_m_s2, nav_acc_rad_m=p.acceptance_radius_m,
+    ))  # fmt: skip
+
+
+# Each profile's waypoint navigator (what its firmware's source does, see the modules).
+_NAVIGATORS: dict[str, Callable[[FlightParams], ArduCopterNav | PX4Nav]] = {
+    "ardupilot": _arducopter_navigator,
+    "px4": _px4_navigator,
+}
 
 
 class _Phase(Enum):
@@ -250,7 +297,12 @@ class FlightSimulator:
         self._mode_name = self._fw.modes["idle"]
         self._pos = [0.0, 0.0, 0.0]  # east, north, up (metres from home)
         self._vel = [0.0, 0.0, 0.0]
-        self._speed = min(p.cruise_speed_m_s, p.max_speed_m_s)
+        # The firmware's navigator flies the waypoints (`_NAVIGATORS`): ArduCopter's S-curve
+        # legs or PX4's position smoothing; its parameters set the starting cruise speed.
+        navigator = _NAVIGATORS[p.profile](p)
+        self._wpnav = navigator if isinstance(navigator, ArduCopterNav) else None
+        self._px4nav = navigator if isinstance(navigator, PX4Nav) else None
+        self._speed = min(navigator.cruise_m_s, p.max_speed_m_s)
         self._sim_time = 0.0
         self._last_now: float | None = None
         self._accumulator = 0.0
@@ -383,6 +435,28 @@ class FlightSimulator:
         return (not self._armed and self.landed) or (
             self._target is not None and self._target.kind == "loiter"
         )
+
+    @property
+    def navigator_params(self) -> ArduCopterParams | PX4Params:
+        """The parameters the waypoint navigator flies with now."""
+        if self._wpnav is not None:
+            return self._wpnav.p
+        assert self._px4nav is not None
+        return self._px4nav.p
+
+    def set_vehicle_params(self, values: Mapping[str, float]) -> None:
+        """Apply the vehicle's parameter table (firmware names and units, e.g. what a
+        ``PARAM_SET`` stored: ``{"WPNAV_RADIUS": 200.0}``, ``{"MPC_XY_CRUISE": 3.0}``) to the
+        navigator; names it does not use are ignored. Takes effect from the next waypoint
+        (ArduCopter: the next leg built), as on the firmwares."""
+        if self._wpnav is not None:
+            self._wpnav.p = ArduCopterParams.from_params(values, base=self._wpnav.p)
+            if "WPNAV_SPEED" in values and self._phase is not _Phase.MISSION:
+                self._speed = min(self._wpnav.p.wpnav_speed_m_s, self.params.max_speed_m_s)
+        if self._px4nav is not None:
+            self._px4nav.p = PX4Params.from_params(values, base=self._px4nav.p)
+            if "MPC_XY_CRUISE" in values and self._phase is not _Phase.MISSION:
+                self._speed = min(self._px4nav.p.mpc_xy_cruise_m_s, self.params.max_speed_m_s)
 
     def trajectory(self) -> Trajectory:
         """The flown path so far (see `Trajectory`)."""
@@ -585,8 +659,12 @@ class FlightSimulator:
 
     def _acceptance_radius(self, item: MissionItem | None) -> float:
         p = self.params
+        if self._wpnav is not None:
+            return self._wpnav.p.radius_m
         if self._fw.item_acceptance_radius and item is not None and item.param2 > 0.01:
             return float(item.param2)
+        if self._px4nav is not None:
+            return self._px4nav.p.nav_acc_rad_m
         return p.acceptance_radius_m
 
     def _local(self, item: MissionItem) -> tuple[float, float, float]:
@@ -665,10 +743,44 @@ class FlightSimulator:
             hold_s=max(hold, 0.0), from_east=e0, from_north=n0,
         )
         target.v_end = self._corner_speed(target)
+        if self._wpnav is not None and kind == "waypoint":
+            self._start_wpnav(target)
+        if self._px4nav is not None and kind == "waypoint":
+            self._start_px4nav(target)
         self._target = target
         self._hold_left = None
         if kind == "land" and self._fw.mode_follows_item:
             self._mode_name = self._fw.modes["mission"]
+
+    def _start_wpnav(self, target: NavTarget) -> None:
+        """ArduCopter: the leg to `target`; its corner flown through when the next navigation
+        item is a waypoint and this one has no hold (``ModeAuto::set_next_wp``)."""
+        nav = self._wpnav
+        assert nav is not None
+        nav.speed = self._speed
+        nav.set_destination((target.east, target.north), nav.stop_point(self._pos, self._vel))
+        if target.hold_s > 0:
+            return
+        for item in self._items[target.seq + 1:]:
+            if item.command in (Command.NAV_WAYPOINT, Command.NAV_LOITER_UNLIM):
+                if not (item.x == 0 and item.y == 0):
+                    e, n, _ = self._local(item)
+                    nav.set_destination_next((e, n))
+                return
+            if item.command in _NAV_COMMANDS:
+                return  # land, RTL, takeoff: ArduCopter stops first
+
+    def _start_px4nav(self, target: NavTarget) -> None:
+        """PX4: the navigator's triplet for `target` (next = the target itself where the
+        vehicle stops: a hold time, or no next position)."""
+        nav = self._px4nav
+        assert nav is not None
+        if not nav.active:
+            nav.start(self._pos, self._vel)
+        following = None if target.hold_s > 0 else self._next_position(target.seq)
+        here = (target.east, target.north)
+        nav.set_triplet((target.from_east, target.from_north), here, following or here,
+                        target.radius, self._speed, self._pos)  # fmt: skip
 
     def _mark_reached(self, seq: int) -> None:
         if seq >= 0:
@@ -757,13 +869,33 @@ class FlightSimulator:
                     self._advance(missions)
             return
         # Horizontal navigation to the target along the planned segment.
-        vel_xy = track_velocity(self.params, self._pos, self._vel, target, self._speed)
-        self._integrate(dt, vel_xy, vertical_speed(self.params, target.up - u))
-        if target.kind == "rtl":
-            return
-        inside = at_xy(self._pos, target, target.radius) and (
-            abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
-        )
+        nav = self._wpnav
+        if nav is not None and target.kind == "waypoint":
+            nav.update(dt, self._pos, self._vel)
+            integrate_vertical(p, self._pos, self._vel, dt,
+                               vertical_speed(p, target.up - u), armed=self._armed)  # fmt: skip
+            inside = nav.reached and (
+                abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
+            )
+        elif self._px4nav is not None and target.kind == "waypoint":
+            self._px4nav.update(dt, self._pos, self._vel)
+            integrate_vertical(p, self._pos, self._vel, dt,
+                               vertical_speed(p, target.up - u), armed=self._armed)  # fmt: skip
+            inside = at_xy(self._pos, target, target.radius) and (
+                abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
+            )
+        else:
+            if nav is not None:
+                nav.active = False  # ArduCopter re-initialises from its stopping point
+            if self._px4nav is not None:
+                self._px4nav.active = False
+            vel_xy = track_velocity(self.params, self._pos, self._vel, target, self._speed)
+            self._integrate(dt, vel_xy, vertical_speed(self.params, target.up - u))
+            if target.kind == "rtl":
+                return
+            inside = at_xy(self._pos, target, target.radius) and (
+                abs(self._pos[2] - target.up) <= max(p.altitude_acceptance_m, 0.5)
+            )
         if target.kind == "waypoint" and inside:
             if target.hold_s <= 0:
                 self._advance(missions)
