@@ -410,6 +410,48 @@ def _local_target(req, centre, scale, floor, own, x, y):
     return t
 
 
+# `leg_clears` steps over cells in a disk it has proved clear only when the disk's radius is
+# at least this (cells): smaller ones cost more to compute than they save. The disk is shrunk
+# by `_DISK_TOL` against rounding.
+_DISK_MIN = 2.0
+_DISK_TOL = 1e-7
+
+# A square two or more cells from cell c (Chebyshev) lies >= 1.5 from c's centre: an annulus
+# that reaches less far holds only c and its 8 neighbours.
+_NEAR_REACH = 1.5
+_HALF_DIAGONAL = math.sqrt(0.5)
+
+
+@njit(cache=True, inline="always")
+def _near_min(cx, cy, hi, blocked, px0, py0, px1, py1, stop_below):
+    """`_annulus_min` for ``hi < _NEAR_REACH`` (no lower bound): the blocked squares among
+    cell (cx, cy) and its 8 neighbours whose distance from its centre (0, 0.5 or sqrt(0.5))
+    is at most `hi`, without the annulus' row bounds (square roots per row). Any blocked
+    square left out lies farther than `hi` from the centre, so farther than ``hi - m`` from a
+    piece within m of it: the caller's verdict (below ``hi - m - TOL``?) is the same."""
+    h, w = blocked.shape
+    best = np.inf
+    for dy in range(-1, 2):
+        y = cy + dy
+        if y < 0 or y >= h:
+            continue
+        for dx in range(-1, 2):
+            x = cx + dx
+            if x < 0 or x >= w or not blocked[y, x]:
+                continue
+            if dx != 0 and dy != 0:
+                if hi < _HALF_DIAGONAL:
+                    continue
+            elif (dx != 0 or dy != 0) and hi < 0.5:
+                continue
+            d = segment_box(px0, py0, px1, py1, float(x), float(y))
+            if d < best:
+                best = d
+                if best < stop_below:
+                    return best
+    return best
+
+
 @njit(cache=True, inline="always")
 def _piece_fails(blocked, centre, wall, cx, cy, px0, py0, px1, py1, base, target):
     """Whether some point of the piece (inside cell (cx, cy)'s square) has clearance below
@@ -425,8 +467,10 @@ def _piece_fails(blocked, centre, wall, cx, cy, px0, py0, px1, py1, base, target
         return True
     if wall and min(_wall_point(px0, py0, w, h), _wall_point(px1, py1, w, h)) < need_tol:
         return True
-    d = _annulus_min(cx, cy, c - TOL, need + m + TOL, blocked, px0, py0, px1, py1,
-                     np.inf, need_tol)
+    hi = need + m + TOL
+    if hi < _NEAR_REACH:
+        return _near_min(cx, cy, hi, blocked, px0, py0, px1, py1, need_tol) < need_tol
+    d = _annulus_min(cx, cy, c - TOL, hi, blocked, px0, py0, px1, py1, np.inf, need_tol)
     return d < need_tol
 
 
@@ -438,7 +482,7 @@ def _in_square(px, py, cx, cy):
 
 
 @njit(cache=True)
-def leg_clears(blocked, centre, wall, req, scale, floor, own, ax, ay, bx, by, base):
+def leg_clears(blocked, centre, wall, req, scale, floor, own, ax, ay, bx, by, base, top):
     """Whether every point p of ab keeps clearance >= max(base, T(c) - m).
 
     c is the cell p lies in, T(c) its `_local_target` and m <= 0.71 the distance from c's
@@ -448,10 +492,17 @@ def leg_clears(blocked, centre, wall, req, scale, floor, own, ax, ay, bx, by, ba
     centres than that). The segment is walked cell by cell (Amanatides & Woo); a point on a
     cell boundary belongs to both stretches. Stretches are cut into pieces of at most
     `PIECE`.
+
+    `top` is an upper bound of every cell's target (cells; inf if unknown). Where a cell
+    centre clears ``max(base, top)`` by a margin R, every point within R of it keeps its
+    target, so the cells whose stretch lies in that disk are stepped over unread (the same
+    verdict: each would pass).
     """
     h, w = blocked.shape
     dx = bx - ax
     dy = by - ay
+    bound = max(base, top) + _DISK_TOL
+    safe_until = -1.0
     ix = _clamp_cell(ax, w)
     iy = _clamp_cell(ay, h)
     sx = 1 if dx > 0 else -1
@@ -477,15 +528,52 @@ def leg_clears(blocked, centre, wall, req, scale, floor, own, ax, ay, bx, by, ba
             t_end = t
         cx = min(max(ix, 0), w - 1)
         cy = min(max(iy, 0), h - 1)
+        if t_end <= safe_until:
+            if t_end >= 1.0:
+                return True
+            t = t_end
+            step_x = t_max_x <= t_max_y + 1e-15
+            step_y = t_max_y <= t_max_x + 1e-15
+            if step_x:
+                ix += sx
+                t_max_x += t_dx
+            if step_y:
+                iy += sy
+                t_max_y += t_dy
+            continue
         target = _local_target(req, centre, scale, floor, own, cx, cy)
         # When the stretch lies in the cell's square (both ends do: every piece has
         # m <= sqrt(0.5)), the centre keeps the target and keeps base that far out, every
         # piece passes `_piece_fails`'s first test (c - m >= max(base, target - m)) anyway:
         # skip them (the same verdict, fewer square roots).
         c_here = centre[cy, cx]
-        if not (c_here >= target and c_here - _CELL_REACH >= base
-                and _in_square(ax + t * dx, ay + t * dy, cx, cy)
-                and _in_square(ax + t_end * dx, ay + t_end * dy, cx, cy)):
+        reach = c_here - bound
+        if reach >= _DISK_MIN and length > 0.0:
+            # The stretch of ab within `reach` of this centre: from its projection t0,
+            # +- sqrt(reach^2 - perp^2) / |ab|.
+            t0 = ((cx - ax) * dx + (cy - ay) * dy) / (length * length)
+            ex = ax + t0 * dx - cx
+            ey = ay + t0 * dy - cy
+            half = reach * reach - (ex * ex + ey * ey)
+            if half > 0.0:
+                safe_until = max(safe_until, t0 + math.sqrt(half) / length)
+        passes = False
+        if c_here >= target:
+            qx0 = ax + t * dx
+            qy0 = ay + t * dy
+            qx1 = ax + t_end * dx
+            qy1 = ay + t_end * dy
+            if (c_here - _CELL_REACH >= base and _in_square(qx0, qy0, cx, cy)
+                    and _in_square(qx1, qy1, cx, cy)):
+                passes = True
+            else:
+                # The same test with the stretch's own reach from the centre (its farthest
+                # point is an end): a stretch near the centre of a cell next to an obstacle.
+                # Every piece then passes `_piece_fails`' first test too (TOL covers the
+                # pieces' rounding).
+                passes = c_here - max(math.hypot(qx0 - cx, qy0 - cy),
+                                      math.hypot(qx1 - cx, qy1 - cy)) >= base
+        if not passes:
             n = max(1, math.ceil((t_end - t) * length / PIECE))
             for k in range(n):
                 s0 = t + (t_end - t) * k / n

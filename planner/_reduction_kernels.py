@@ -32,6 +32,9 @@ from planner._clearance_kernels import (
     segment_clears,
 )
 
+# Margin of `_probe_fails` below the walk's own tolerance (cells; TOL is 1e-9).
+_PROBE_TOL = 1e-9
+
 
 @njit(cache=True, inline="always")
 def _range_min(q, i, j):
@@ -63,6 +66,41 @@ def _unique(a):
 
 
 @njit(cache=True, inline="always")
+def _probe_fails(blocked, centre, ax, ay, bx, by, base):
+    """A quick, sound "no" for `leg_clears`: sample points p of ab about a cell apart,
+    coarse first (the middle, the quarters, ...), and report a p that certainly has
+    clearance below `base` (every point's own target is at least that): p inside a blocked
+    square (clearance 0), or C(c) + |p - c| below it for the cell c it lies in (clearance is
+    1-Lipschitz). A chord through an obstacle is then refused after a few look-ups instead
+    of a walk up to the obstacle; a False says nothing (`leg_clears` decides)."""
+    need = base - 2.0 * _PROBE_TOL
+    if need <= 0.0:
+        return False
+    dx = bx - ax
+    dy = by - ay
+    length = max(abs(dx), abs(dy))
+    parts = 1
+    while parts < length:
+        parts *= 2
+    step = parts // 2
+    while step >= 1:
+        for k in range(step, parts, 2 * step):
+            t = k / parts
+            px = ax + t * dx
+            py = ay + t * dy
+            cx = math.floor(px + 0.5)
+            cy = math.floor(py + 0.5)
+            if cx < 0 or cy < 0 or cx >= blocked.shape[1] or cy >= blocked.shape[0]:
+                continue
+            c = centre[cy, cx]
+            # (A blocked cell's centre clearance is 0, below any need.)
+            if c < need and (blocked[cy, cx] or c + math.hypot(px - cx, py - cy) < need):
+                return True
+        step //= 2
+    return False
+
+
+@njit(cache=True, inline="always")
 def _visible(blocked, centre, wall, field, pts, q, i, j, memo, flip):
     """Whether the chord pts[i] -> pts[j] (i < j) keeps its targets (`leg_clears`).
 
@@ -74,9 +112,12 @@ def _visible(blocked, centre, wall, field, pts, q, i, j, memo, flip):
     key = (n - 1 - j) * n + (n - 1 - i) if flip else i * n + j
     if key in memo:
         return memo[key]
-    req, scale, floor, own = field
-    ok = leg_clears(blocked, centre, wall, req, scale, floor, own,
-                    pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], _range_min(q, i, j))
+    req, scale, floor, own, top = field
+    base = _range_min(q, i, j)
+    ok = not _probe_fails(blocked, centre, pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], base)
+    if ok:
+        ok = leg_clears(blocked, centre, wall, req, scale, floor, own,
+                        pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], base, top)
     memo[key] = ok
     return ok
 
@@ -470,14 +511,15 @@ def candidates(pts, jumps):
 
 
 @njit(cache=True)
-def reduce_points(blocked, centre, wall, required, chord_req, res, pts, q_given, own_cells,
-                  cand, none_mode, radius, none_target, stride, lookahead, window, checks,
-                  passes):
+def reduce_points(blocked, centre, wall, required, chord_req, chord_top, res, pts, q_given,
+                  own_cells, cand, none_mode, radius, none_target, stride, lookahead, window,
+                  checks, passes):
     """`planner.reduction._reduce_points` in one call: the per-point targets, the route's own
     cells, then `reduce_and_audit` and the leg verdicts.
 
     ``required`` is the mode's requirement (metres) the per-point targets come from,
-    ``chord_req`` the field chords are held to; ``q_given`` has one target per point (NaN:
+    ``chord_req`` the field chords are held to and ``chord_top`` an upper bound of it (metres,
+    inf if not known: `leg_clears`' ``top``); ``q_given`` has one target per point (NaN:
     the cell's own) or is empty; ``radius`` and ``none_target`` are in cells. Returns the
     `reduce_and_audit` tuple followed by ``(below_target, below_radius, length, grid_length)``
     (cells).
@@ -500,7 +542,8 @@ def reduce_points(blocked, centre, wall, required, chord_req, res, pts, q_given,
     for i in range(own_cells.shape[0]):
         keys[i] = own_cells[i, 1] * width + own_cells[i, 0]
     own = _unique(keys)
-    field = (chord_req, 1.0 / res, floor, own)
+    scale = 1.0 / res
+    field = (chord_req, scale, floor, own, chord_top * scale)
     out = reduce_and_audit(blocked, centre, wall, field, pts, q, cand,
                            0.0 if none_mode else radius, floor, stride, lookahead, window,
                            checks, passes)

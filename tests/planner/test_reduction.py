@@ -393,7 +393,8 @@ def test_leg_check_is_sound_and_only_rejects_for_a_reason(seed, base, h, w):
     own = np.unique(rng.integers(0, h * w, 4)).astype(np.int64)
     a = rng.integers(0, [w, h]).astype(float)
     b = rng.integers(0, [w, h]).astype(float)
-    ok = leg_clears(blocked, centre, False, req, 1.0, 0.5, own, a[0], a[1], b[0], b[1], base)
+    ok = leg_clears(blocked, centre, False, req, 1.0, 0.5, own, a[0], a[1], b[0], b[1], base,
+                    float(req.max()))
     # Independent per-cell view: the exact clearance of the leg's stretch inside each cell
     # against that cell's target (requirement; own clearance for the path's own band cells).
     worst_strict = math.inf  # min over cells of clearance - max(base, T)
@@ -414,3 +415,142 @@ def test_leg_check_is_sound_and_only_rejects_for_a_reason(seed, base, h, w):
         assert worst_relaxed >= -1e-9
     else:
         assert worst_strict < 1e-9
+
+
+# -- the chord test's shortcuts (probe, 3x3 neighbourhood, clear disks) ------------------------
+
+
+def _blocked_union(blocked):
+    import shapely
+    from shapely.geometry import box
+
+    ys, xs = np.nonzero(blocked)
+    squares = [box(x - 0.5, y - 0.5, x + 0.5, y + 0.5) for x, y in zip(xs, ys, strict=True)]
+    return shapely.union_all(squares)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1e-6, 0.3, 0.7, 1.4]),
+       st.floats(0.0, 0.25))
+def test_probe_refuses_only_chords_that_come_too_close(seed, base, density):
+    """`_probe_fails` may refuse a chord only if some point of it really has clearance below
+    `base` (shapely's distance to the blocked squares, an independent oracle); and then the
+    full walk refuses it too."""
+    from shapely.geometry import LineString
+
+    from planner._clearance_kernels import leg_clears
+    from planner._reduction_kernels import _probe_fails
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(4, 30, 2)
+    blocked = rng.random((h, w)) < density
+    assume(blocked.any())
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    a = rng.integers(0, [w, h]).astype(float)
+    b = rng.integers(0, [w, h]).astype(float)
+    assume(not np.array_equal(a, b))
+    if not _probe_fails(blocked, centre, a[0], a[1], b[0], b[1], base):
+        return
+    assert LineString([a, b]).distance(_blocked_union(blocked)) < base
+    req = np.zeros((h, w))
+    own = np.zeros(0, dtype=np.int64)
+    assert not leg_clears(blocked, centre, False, req, 1.0, 1e-6, own, a[0], a[1], b[0], b[1],
+                          base, 0.0)
+
+
+def test_probe_refuses_a_chord_through_a_wall_without_walking_to_it():
+    from planner._reduction_kernels import _probe_fails
+    from planner.motion import motion_checker
+
+    blocked = np.zeros((9, 40), dtype=bool)
+    blocked[:, 20] = True
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    assert _probe_fails(blocked, centre, 0.0, 4.0, 39.0, 4.0, 1e-6)
+    # Clear of the wall: no verdict (the walk decides).
+    assert not _probe_fails(blocked, centre, 0.0, 4.0, 18.0, 4.0, 0.5)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.floats(1e-7, 1.2))
+def test_near_neighbourhood_gives_the_annulus_verdict(seed, need):
+    """`_near_min` (cell and 8 neighbours) against shapely's exact distance from the piece to
+    every blocked square of the map: the same "closer than `need`?" verdict whenever the
+    annulus it replaces would reach less than 1.5 cells."""
+    from shapely.geometry import LineString
+
+    from planner._clearance_kernels import TOL, _annulus_min, _near_min
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((7, 7)) < 0.3
+    blocked[3, 3] = bool(rng.random() < 0.1)
+    assume(blocked.any())
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    p0 = 3.0 + rng.uniform(-0.5, 0.5, 2)
+    p1 = 3.0 + rng.uniform(-0.5, 0.5, 2)
+    m = max(math.hypot(*(p0 - 3.0)), math.hypot(*(p1 - 3.0)))
+    hi = need + m + TOL
+    assume(hi < 1.5)
+    near = _near_min(3, 3, hi, blocked, p0[0], p0[1], p1[0], p1[1], need - TOL)
+    ring = _annulus_min(3, 3, centre[3, 3] - TOL, hi, blocked, p0[0], p0[1], p1[0], p1[1],
+                        np.inf, need - TOL)
+    exact = LineString([p0, p1]).distance(_blocked_union(blocked))
+    assert (near < need - TOL) == (ring < need - TOL)
+    if abs(exact - (need - TOL)) > 1e-9:
+        assert (near < need - TOL) == (exact < need - TOL)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1e-6, 0.4, 0.9]), st.floats(0.0, 0.05))
+def test_clear_disks_do_not_change_a_leg_verdict(seed, base, density):
+    """Large sparse maps, where `leg_clears` steps over cells inside disks it proved clear:
+    the verdict is the one of the walk that reads every cell (``top`` unknown), and it keeps
+    the independent bounds of `test_leg_check_is_sound_and_only_rejects_for_a_reason`."""
+    from planner._clearance_kernels import leg_clears
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(10, 40, 2)
+    blocked = rng.random((h, w)) < density
+    grid = OccupancyGrid(blocked=blocked)
+    centre = motion_checker(grid, "open").centre_cells
+    req = rng.uniform(0.0, 1.0, (h, w))
+    own = np.zeros(0, dtype=np.int64)
+    a = rng.integers(0, [w, h]).astype(float)
+    b = rng.integers(0, [w, h]).astype(float)
+    assume(not np.array_equal(a, b))
+    floor = 1e-6
+    ok = leg_clears(blocked, centre, False, req, 1.0, floor, own, a[0], a[1], b[0], b[1],
+                    base, float(req.max()))
+    full = leg_clears(blocked, centre, False, req, 1.0, floor, own, a[0], a[1], b[0], b[1],
+                      base, math.inf)
+    assert ok == full
+    worst_strict = worst_relaxed = math.inf
+    for y in range(h):
+        for x in range(w):
+            part = _clip_to_cell(a, b, x, y)
+            if part is None:
+                continue
+            t = max(req[y, x], floor)
+            c = segment_clearance_m(grid, part[0], part[1])
+            worst_strict = min(worst_strict, c - max(base, t))
+            worst_relaxed = min(worst_relaxed, c - max(base, t - math.sqrt(0.5)))
+    if ok:
+        assert worst_relaxed >= -1e-9
+    else:
+        assert worst_strict < 1e-9
+
+
+def test_requirement_bound_is_kept_only_for_fields_nothing_can_write():
+    from planner.reduction import _top
+
+    field = np.array([[0.5, 2.0], [1.0, 0.0]])
+    assert _top(field) == math.inf  # writeable: could change between calls
+    field.setflags(write=False)
+    assert _top(field) == 2.0
+    assert _top(field) == 2.0  # (cached)
+    base = np.array([[0.5, 3.0]])
+    view = base[:, :]
+    view.setflags(write=False)
+    assert _top(view) == math.inf  # the base it views is writeable
