@@ -65,7 +65,9 @@ def _unique(a):
     return out[:k].copy()
 
 
-@njit(cache=True, inline="always")
+# Not inlined: `_visible` is, into each pass, and the probe's loop compiled once costs a
+# call per chord instead of seconds of a cold start.
+@njit(cache=True)
 def _probe_fails(blocked, centre, ax, ay, bx, by, base):
     """A quick, sound "no" for `leg_clears`: sample points p of ab about a cell apart,
     coarse first (the middle, the quarters, ...), and report a p that certainly has
