@@ -27,7 +27,6 @@ Guarantees (mode other than ``none``):
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,34 +53,21 @@ _NO_TARGETS = np.zeros(0, dtype=np.float64)
 _FIRST_ONLY = np.zeros(1, dtype=np.int64)
 
 
-# Largest value of each frozen requirement field seen (id -> (weak reference, max)).
-_TOPS: dict[int, tuple[weakref.ref, float]] = {}
-
-
-def _frozen(a: np.ndarray) -> bool:
-    """Whether nothing can write `a`'s values: it and every array it views are read-only."""
-    while isinstance(a, np.ndarray):
-        if a.flags.writeable:
-            return False
-        a = a.base
-    return a is None or isinstance(a, bytes)
-
-
-def _top(req: np.ndarray) -> float:
-    """An upper bound of `req` (the chords' requirement field, metres) for `leg_clears`' disk
-    test: its maximum, computed once per frozen field (an InflatedGrid's), inf for a field
-    that could change (the test then never fires)."""
-    key = id(req)
-    hit = _TOPS.get(key)
-    if hit is not None and hit[0]() is req:
-        return hit[1]
-    if not _frozen(req):
+def _chord_top(inflated, required_m) -> float:
+    """An upper bound (metres) of the field chords are held to, for `leg_clears`' clear
+    disks: the largest requirement of an inflated grid, computed once and kept in its
+    `derived` cache (the grid is read-only); inf (the disks never fire) for a field given
+    per call or an object without that cache."""
+    derived = getattr(inflated, "derived", None)
+    if required_m is not None or derived is None:
         return math.inf
-    top = float(req.max()) if req.size else 0.0
-    if not math.isfinite(top):
-        return math.inf
-    _TOPS[key] = (weakref.ref(req, lambda _ref, key=key: _TOPS.pop(key, None)), top)
-    return top
+
+    def build() -> float:
+        req = inflated.required_m
+        top = float(np.max(req)) if req.size else 0.0
+        return top if math.isfinite(top) else math.inf
+
+    return derived.get("required_top", build)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -256,10 +242,9 @@ def reduce_points(inflated, pts, q_cells, own_cells, cand, required_m=None) -> R
     # One compiled call: targets, step audit, both-direction reduction, repairs, leg audit.
     (waypoints, pidx, target_arr, seg, wpc, n_below_q, n_below_r, repaired, below_target,
      below_radius, length, grid_length) = _rk.reduce_points(
-        grid.blocked, centre, wall, required, chord_req, _top(chord_req), res, pts, q_given,
-        own, cand,
-        none_mode, float(inflated.drone.radius_m) / res, _NONE_TARGET_CELLS,
-        _DP_STRIDE, _LOOKAHEAD, _DP_WINDOW, _PULL_CHECKS, _PULL_PASSES,
+        grid.blocked, centre, wall, required, chord_req, _chord_top(inflated, required_m), res,
+        pts, q_given, own, cand, none_mode, float(inflated.drone.radius_m) / res,
+        _NONE_TARGET_CELLS, _DP_STRIDE, _LOOKAHEAD, _DP_WINDOW, _PULL_CHECKS, _PULL_PASSES,
     )
     # x * 1.0 is x: on 1 m cells (most maps) the unit change is skipped, not approximated.
     seg_m = seg if res == 1.0 else seg * res

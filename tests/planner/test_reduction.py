@@ -542,15 +542,15 @@ def test_clear_disks_do_not_change_a_leg_verdict(seed, base, density):
         assert worst_strict < 1e-9
 
 
-def test_requirement_bound_is_kept_only_for_fields_nothing_can_write():
-    from planner.reduction import _top
+def test_requirement_bound_is_the_inflated_grids_largest_requirement():
+    from planner.inflation import inflate
+    from planner.reduction import _chord_top
 
-    field = np.array([[0.5, 2.0], [1.0, 0.0]])
-    assert _top(field) == math.inf  # writeable: could change between calls
-    field.setflags(write=False)
-    assert _top(field) == 2.0
-    assert _top(field) == 2.0  # (cached)
-    base = np.array([[0.5, 3.0]])
-    view = base[:, :]
-    view.setflags(write=False)
-    assert _top(view) == math.inf  # the base it views is writeable
+    grid = OccupancyGrid(blocked=np.eye(12, dtype=bool), resolution_m=0.5)
+    inflated = inflate(grid, DroneSpec(radius_m=0.3, safety_margin_m=0.4), mode="local")
+    assert _chord_top(inflated, None) == float(inflated.required_m.max())
+    assert "required_top" in inflated.derived  # kept with the grid
+    # A field given per call, or an object without the cache: no bound (disks off).
+    assert _chord_top(inflated, np.zeros(grid.shape)) == math.inf
+    loose = SimpleNamespace(grid=grid, required_m=np.ones(grid.shape))
+    assert _chord_top(loose, None) == math.inf
