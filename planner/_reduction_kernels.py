@@ -222,6 +222,15 @@ def pull_waypoints(blocked, centre, wall, field, pts, q, idx, max_checks, passes
     return idx
 
 
+@njit(cache=True, inline="always")
+def _clearance_below(centre, px, py):
+    """A lower bound of point p's clearance: its nearest cell centre's, less the distance."""
+    h, w = centre.shape
+    cx = min(max(math.floor(px + 0.5), 0), w - 1)
+    cy = min(max(math.floor(py + 0.5), 0), h - 1)
+    return centre[cy, cx] - math.hypot(px - cx, py - cy)
+
+
 @njit(cache=True)
 def audit_steps(blocked, centre, wall, pts, q, radius):
     """Per grid step: 1 if it dips below its own target min(q[l], q[l+1]), and (separately)
@@ -235,6 +244,11 @@ def audit_steps(blocked, centre, wall, pts, q, radius):
         bx = pts[s + 1, 0]
         by = pts[s + 1, 1]
         t = min(q[s], q[s + 1])
+        # Each point of the step lies within half its length of an end, and clearance is
+        # 1-Lipschitz: ends that clear t by that much decide it without the exact test.
+        if (min(_clearance_below(centre, ax, ay), _clearance_below(centre, bx, by))
+                - 0.5 * math.hypot(bx - ax, by - ay) >= t):
+            continue
         if not segment_clears(blocked, centre, wall, ax, ay, bx, by, t):
             below_q[s] = True
             if radius > 0.0 and not segment_clears(blocked, centre, wall, ax, ay, bx, by, radius):
