@@ -554,3 +554,36 @@ def test_requirement_bound_is_the_inflated_grids_largest_requirement():
     assert _chord_top(inflated, np.zeros(grid.shape)) == math.inf
     loose = SimpleNamespace(grid=grid, required_m=np.ones(grid.shape))
     assert _chord_top(loose, None) == math.inf
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 0.3))
+def test_step_audit_flags_exactly_the_steps_that_come_closer_than_their_target(seed, density):
+    """`audit_steps` (with its shortcut for steps whose ends are clear by half the step)
+    against shapely's exact distance from each step to the blocked squares."""
+    from shapely.geometry import LineString
+
+    from planner._reduction_kernels import audit_steps
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(4, 16, 2)
+    blocked = rng.random((h, w)) < density
+    assume(blocked.any())
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    # A random 8-connected walk of cell centres, with a random target per point.
+    pts = [rng.integers(0, [w, h])]
+    for _ in range(12):
+        step = pts[-1] + rng.integers(-1, 2, 2)
+        if (step != pts[-1]).any() and 0 <= step[0] < w and 0 <= step[1] < h:
+            pts.append(step)
+    assume(len(pts) > 1)
+    pts = np.array(pts, dtype=float)
+    q = rng.uniform(1e-6, 2.5, len(pts))
+    below_q, _ = audit_steps(blocked, centre, False, pts, q, 0.0)
+    union = _blocked_union(blocked)
+    for s in range(len(pts) - 1):
+        exact = LineString([pts[s], pts[s + 1]]).distance(union)
+        t = min(q[s], q[s + 1])
+        if abs(exact - t) > 1e-6:
+            assert bool(below_q[s]) == (exact < t), (s, exact, t)
