@@ -282,11 +282,38 @@ def repair_step(blocked, centre, wall, ax, ay, bx, by, target, floor):
     return False, mx, my
 
 
+# Lengths the programme treats as equal (the comparison `window_dp` has always made), and
+# how far above the shortest visible chord it still walks near-ties: any value of at least
+# (window + 4) * _DP_TIE gives the same answer (see `window_dp`).
+_DP_TIE = 1e-12
+_DP_SLACK = 1e-9
+
+
 @njit(cache=True)
 def window_dp(blocked, centre, wall, field, pts, q, cand, greedy, window, memo, flip):
     """Shortest chord sequence over the candidate points, each chord spanning at most
     `window` candidates, plus the (already checked) legs of the greedy solution, so the
-    result is never longer than `greedy`. Returns path indices of the waypoints."""
+    result is never longer than `greedy`. Returns path indices of the waypoints.
+
+    The choice at each point is the left-to-right fold "take chord ii -> jj if visible and
+    shorter than the best so far by more than `_DP_TIE`", with the greedy leg first.
+
+    On the reversed path (`flip`) it is computed with fewer chord walks, the same answer:
+    the chords are tried shortest total first, up to the first visible one (length d*,
+    earliest such ii*). Every shorter one is then known blocked, and nothing after ii* can
+    still win (the best is then within `_DP_TIE` of d*). Over ii < ii* the fold is replayed,
+    walking what it reaches, except chords longer than d* + `_DP_SLACK`, taken as blocked: a
+    chord that much longer cannot change which near-tie the fold ends on (each step by which
+    it could pass its influence on lowers the best by more than `_DP_TIE`, and there are at
+    most `window` steps; `_DP_SLACK` is far above (window + 4) * `_DP_TIE`).
+
+    The forward pass walks every chord the fold reaches, as it always has: a chord's verdict
+    is the walk of whichever pass reached it first (`_visible`'s memo), and a walk can come
+    out differently reversed (its pieces and its corner steps are cut from its start: with
+    this shortcut in both passes and every chord walked from its forward end, 3 of 480
+    benchmark routes changed). Chords the backward pass skips are ones only backward passes
+    could still ask for, so no verdict changes.
+    """
     # Candidates: the turning / jump points and the greedy waypoints, in path order.
     allc = _unique(np.concatenate((cand, greedy)))
     m = allc.shape[0]
@@ -300,6 +327,11 @@ def window_dp(blocked, centre, wall, field, pts, q, cand, greedy, window, memo, 
     gfrom = np.full(m, -1, dtype=np.int64)
     for k in range(1, greedy.shape[0]):
         gfrom[pos[greedy[k]]] = pos[greedy[k - 1]]
+    # This point's chords sorted by (total length, ii), and what is known of each.
+    total = np.empty(window, dtype=np.float64)
+    start = np.empty(window, dtype=np.int64)
+    known = np.zeros(window, dtype=np.int8)  # 0 not walked, 1 visible, 2 blocked
+    slack = _DP_SLACK
     for jj in range(1, m):
         j = allc[jj]
         g = gfrom[jj]
@@ -307,14 +339,65 @@ def window_dp(blocked, centre, wall, field, pts, q, cand, greedy, window, memo, 
             i = allc[g]
             best[jj] = best[g] + math.hypot(pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1])
             prev[jj] = g
-        for ii in range(max(0, jj - window), jj):
+        lo = max(0, jj - window)
+        if not flip:
+            # Forward: the fold itself, walking every chord it reaches (see below).
+            for ii in range(lo, jj):
+                if best[ii] == np.inf or ii == g:
+                    continue
+                i = allc[ii]
+                d = best[ii] + math.hypot(pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1])
+                if d >= best[jj] - _DP_TIE:
+                    continue
+                if _visible(blocked, centre, wall, field, pts, q, i, j, memo, flip):
+                    best[jj] = d
+                    prev[jj] = ii
+            continue
+        nc = 0
+        for ii in range(lo, jj):
             if best[ii] == np.inf or ii == g:
                 continue
             i = allc[ii]
             d = best[ii] + math.hypot(pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1])
-            if d >= best[jj] - 1e-12:
+            p = nc
+            while p > 0 and total[p - 1] > d:
+                total[p] = total[p - 1]
+                start[p] = start[p - 1]
+                p -= 1
+            total[p] = d
+            start[p] = ii
+            nc += 1
+        # The shortest visible chord that could beat the greedy leg at all.
+        star = -1
+        for p in range(nc):
+            known[p] = 0
+        for p in range(nc):
+            if total[p] >= best[jj] - _DP_TIE:
+                break
+            if _visible(blocked, centre, wall, field, pts, q, allc[start[p]], j, memo, flip):
+                known[p] = 1
+                star = p
+                break
+            known[p] = 2
+        if star < 0:
+            continue
+        limit = total[star] + slack
+        for ii in range(lo, start[star] + 1):
+            if best[ii] == np.inf or ii == g:
                 continue
-            if _visible(blocked, centre, wall, field, pts, q, i, j, memo, flip):
+            p = 0
+            while start[p] != ii:
+                p += 1
+            d = total[p]
+            if d >= best[jj] - _DP_TIE:
+                continue
+            if known[p] == 1:
+                seen = True
+            elif known[p] == 2 or d > limit:
+                seen = False
+            else:
+                seen = _visible(blocked, centre, wall, field, pts, q, allc[ii], j, memo, flip)
+            if seen:
                 best[jj] = d
                 prev[jj] = ii
     if best[m - 1] == np.inf:

@@ -587,3 +587,78 @@ def test_step_audit_flags_exactly_the_steps_that_come_closer_than_their_target(s
         t = min(q[s], q[s + 1])
         if abs(exact - t) > 1e-6:
             assert bool(below_q[s]) == (exact < t), (s, exact, t)
+
+
+def _fold_reference(verdict, pts, cand, greedy, window):
+    """`window_dp`'s programme written out plainly in Python: every candidate chord in path
+    order, taken when visible and shorter by more than 1e-12 (the greedy leg first)."""
+    allc = sorted(set(cand.tolist()) | set(greedy.tolist()))
+    pos = {c: k for k, c in enumerate(allc)}
+    best = [math.inf] * len(allc)
+    prev = [-1] * len(allc)
+    best[0] = 0.0
+    gfrom = {pos[int(b)]: pos[int(a)] for a, b in itertools.pairwise(greedy)}
+    for jj in range(1, len(allc)):
+        j = allc[jj]
+        g = gfrom.get(jj, -1)
+        if g >= 0 and best[g] < math.inf:
+            best[jj] = best[g] + math.dist(pts[allc[g]], pts[j])
+            prev[jj] = g
+        for ii in range(max(0, jj - window), jj):
+            if best[ii] == math.inf or ii == g:
+                continue
+            d = best[ii] + math.dist(pts[allc[ii]], pts[j])
+            if d < best[jj] - 1e-12 and verdict(allc[ii], j):
+                best[jj], prev[jj] = d, ii
+    out, k = [], len(allc) - 1
+    while k >= 0:
+        out.append(allc[k])
+        k = prev[k]
+    return out[::-1]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.sampled_from([4, 12]))
+def test_programme_gives_the_folds_answer_in_both_forms(seed, window):
+    """`window_dp` forward (the plain fold) and reversed (`flip`: chords tried shortest
+    first, some never walked) against the Python fold above, all asking one verdict per
+    chord (the same walk for each)."""
+    from numba import types
+    from numba.typed import Dict
+
+    from planner import _reduction_kernels as rk
+    from planner._clearance_kernels import leg_clears
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((40, 40)) < 0.2
+    blocked[[0, -1], :] = False
+    free = ~blocked
+    found = jps_search(free, (0, 0), (39, 39))
+    assume(found is not None and len(found.cells) > 8)
+    cells = np.asarray(found.cells, dtype=np.int64)
+    pts = cells.astype(np.float64)
+    n = len(pts)
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    req = np.full(blocked.shape, 0.0)
+    own = np.zeros(0, dtype=np.int64)
+    q = np.full(n, 1e-6)
+    field = (req, 1.0, 1e-6, own, 0.0)
+    cache: dict[tuple[int, int], bool] = {}
+
+    def verdict(i, j):
+        if (i, j) not in cache:
+            cache[(i, j)] = bool(leg_clears(blocked, centre, False, req, 1.0, 1e-6, own,
+                                            pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], 1e-6,
+                                            0.0))
+        return cache[(i, j)]
+
+    cand = np.unique(np.concatenate((rk.candidates(pts, np.zeros((0, 2)))[0],
+                                     np.arange(0, n, 3)))).astype(np.int64)
+    greedy = np.arange(n, dtype=np.int64)  # grid steps: always-valid legs
+    want = _fold_reference(verdict, pts, cand, greedy, window)
+    for flip in (False, True):
+        memo = Dict.empty(key_type=types.int64, value_type=types.boolean)
+        got = rk.window_dp(blocked, centre, False, field, pts, q, cand, greedy, window, memo,
+                           n < 0 if not flip else n > 0)
+        assert got.tolist() == want
