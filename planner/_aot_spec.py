@@ -61,8 +61,8 @@ KERNELS: dict[str, dict[str, list[tuple]]] = {
     "planner._reduction_kernels": {
         "check_cells": [(I8_2, i8, i8)],
         "candidates": [(F8_2, F8_2)],
-        "reduce_points": [(B2, F8_2, b, F8_2, F8_2, f8, F8_2, F8_1, I8_2, I8_1, b, f8, f8,
-                           i8, i8, i8, i8, i8)],
+        "reduce_points": [(B2, F8_2, b, F8_2, F8_2, f8, f8, F8_2, F8_1, I8_2, I8_1, b, f8,
+                           f8, i8, i8, i8, i8, i8)],
     },
     "planner._clearance_kernels": {
         "centre_clearance_cells": [(B2, b)],
