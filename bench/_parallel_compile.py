@@ -31,8 +31,8 @@ b, i8, f8 = t.boolean, t.int64, t.float64
 LATER = [
     (_reduction_kernels.check_cells, (I2R, i8, i8)),
     (_reduction_kernels.candidates, (F2, F2)),
-    (_reduction_kernels.reduce_points, (B2R, F2R, b, F2R, F2R, f8, F2, F1, I2R, I1, b, f8, f8,
-                                        i8, i8, i8, i8, i8)),
+    (_reduction_kernels.reduce_points, (B2R, F2R, b, F2R, F2R, f8, f8, F2, F1, I2R, I1, b, f8,
+                                        f8, i8, i8, i8, i8, i8)),
     (_clearance_kernels.polyline_clearance, (B2R, F2R, b, F2R)),
     (_clearance_kernels.polyline_clearance, (B2R, F2R, b, F2)),
 ]
