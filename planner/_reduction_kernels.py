@@ -32,6 +32,9 @@ from planner._clearance_kernels import (
     segment_clears,
 )
 
+# Margin of `_probe_fails` below the walk's own tolerance (cells; TOL is 1e-9).
+_PROBE_TOL = 1e-9
+
 
 @njit(cache=True, inline="always")
 def _range_min(q, i, j):
@@ -62,6 +65,43 @@ def _unique(a):
     return out[:k].copy()
 
 
+# Not inlined: `_visible` is, into each pass, and the probe's loop compiled once costs a
+# call per chord instead of seconds of a cold start.
+@njit(cache=True)
+def _probe_fails(blocked, centre, ax, ay, bx, by, base):
+    """A quick, sound "no" for `leg_clears`: sample points p of ab about a cell apart,
+    coarse first (the middle, the quarters, ...), and report a p that certainly has
+    clearance below `base` (every point's own target is at least that): p inside a blocked
+    square (clearance 0), or C(c) + |p - c| below it for the cell c it lies in (clearance is
+    1-Lipschitz). A chord through an obstacle is then refused after a few look-ups instead
+    of a walk up to the obstacle; a False says nothing (`leg_clears` decides)."""
+    need = base - 2.0 * _PROBE_TOL
+    if need <= 0.0:
+        return False
+    dx = bx - ax
+    dy = by - ay
+    length = max(abs(dx), abs(dy))
+    parts = 1
+    while parts < length:
+        parts *= 2
+    step = parts // 2
+    while step >= 1:
+        for k in range(step, parts, 2 * step):
+            t = k / parts
+            px = ax + t * dx
+            py = ay + t * dy
+            cx = math.floor(px + 0.5)
+            cy = math.floor(py + 0.5)
+            if cx < 0 or cy < 0 or cx >= blocked.shape[1] or cy >= blocked.shape[0]:
+                continue
+            c = centre[cy, cx]
+            # (A blocked cell's centre clearance is 0, below any need.)
+            if c < need and (blocked[cy, cx] or c + math.hypot(px - cx, py - cy) < need):
+                return True
+        step //= 2
+    return False
+
+
 @njit(cache=True, inline="always")
 def _visible(blocked, centre, wall, field, pts, q, i, j, memo, flip):
     """Whether the chord pts[i] -> pts[j] (i < j) keeps its targets (`leg_clears`).
@@ -74,9 +114,12 @@ def _visible(blocked, centre, wall, field, pts, q, i, j, memo, flip):
     key = (n - 1 - j) * n + (n - 1 - i) if flip else i * n + j
     if key in memo:
         return memo[key]
-    req, scale, floor, own = field
-    ok = leg_clears(blocked, centre, wall, req, scale, floor, own,
-                    pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], _range_min(q, i, j))
+    req, scale, floor, own, top = field
+    base = _range_min(q, i, j)
+    ok = not _probe_fails(blocked, centre, pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], base)
+    if ok:
+        ok = leg_clears(blocked, centre, wall, req, scale, floor, own,
+                        pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], base, top)
     memo[key] = ok
     return ok
 
@@ -179,6 +222,15 @@ def pull_waypoints(blocked, centre, wall, field, pts, q, idx, max_checks, passes
     return idx
 
 
+@njit(cache=True, inline="always")
+def _clearance_below(centre, px, py):
+    """A lower bound of point p's clearance: its nearest cell centre's, less the distance."""
+    h, w = centre.shape
+    cx = min(max(math.floor(px + 0.5), 0), w - 1)
+    cy = min(max(math.floor(py + 0.5), 0), h - 1)
+    return centre[cy, cx] - math.hypot(px - cx, py - cy)
+
+
 @njit(cache=True)
 def audit_steps(blocked, centre, wall, pts, q, radius):
     """Per grid step: 1 if it dips below its own target min(q[l], q[l+1]), and (separately)
@@ -192,6 +244,11 @@ def audit_steps(blocked, centre, wall, pts, q, radius):
         bx = pts[s + 1, 0]
         by = pts[s + 1, 1]
         t = min(q[s], q[s + 1])
+        # Each point of the step lies within half its length of an end, and clearance is
+        # 1-Lipschitz: ends that clear t by that much decide it without the exact test.
+        if (min(_clearance_below(centre, ax, ay), _clearance_below(centre, bx, by))
+                - 0.5 * math.hypot(bx - ax, by - ay) >= t):
+            continue
         if not segment_clears(blocked, centre, wall, ax, ay, bx, by, t):
             below_q[s] = True
             if radius > 0.0 and not segment_clears(blocked, centre, wall, ax, ay, bx, by, radius):
@@ -225,11 +282,38 @@ def repair_step(blocked, centre, wall, ax, ay, bx, by, target, floor):
     return False, mx, my
 
 
+# Lengths the programme treats as equal (the comparison `window_dp` has always made), and
+# how far above the shortest visible chord it still walks near-ties: any value of at least
+# (window + 4) * _DP_TIE gives the same answer (see `window_dp`).
+_DP_TIE = 1e-12
+_DP_SLACK = 1e-9
+
+
 @njit(cache=True)
 def window_dp(blocked, centre, wall, field, pts, q, cand, greedy, window, memo, flip):
     """Shortest chord sequence over the candidate points, each chord spanning at most
     `window` candidates, plus the (already checked) legs of the greedy solution, so the
-    result is never longer than `greedy`. Returns path indices of the waypoints."""
+    result is never longer than `greedy`. Returns path indices of the waypoints.
+
+    The choice at each point is the left-to-right fold "take chord ii -> jj if visible and
+    shorter than the best so far by more than `_DP_TIE`", with the greedy leg first.
+
+    On the reversed path (`flip`) it is computed with fewer chord walks, the same answer:
+    the chords are tried shortest total first, up to the first visible one (length d*,
+    earliest such ii*). Every shorter one is then known blocked, and nothing after ii* can
+    still win (the best is then within `_DP_TIE` of d*). Over ii < ii* the fold is replayed,
+    walking what it reaches, except chords longer than d* + `_DP_SLACK`, taken as blocked: a
+    chord that much longer cannot change which near-tie the fold ends on (each step by which
+    it could pass its influence on lowers the best by more than `_DP_TIE`, and there are at
+    most `window` steps; `_DP_SLACK` is far above (window + 4) * `_DP_TIE`).
+
+    The forward pass walks every chord the fold reaches, as it always has: a chord's verdict
+    is the walk of whichever pass reached it first (`_visible`'s memo), and a walk can come
+    out differently reversed (its pieces and its corner steps are cut from its start: with
+    this shortcut in both passes and every chord walked from its forward end, 3 of 480
+    benchmark routes changed). Chords the backward pass skips are ones only backward passes
+    could still ask for, so no verdict changes.
+    """
     # Candidates: the turning / jump points and the greedy waypoints, in path order.
     allc = _unique(np.concatenate((cand, greedy)))
     m = allc.shape[0]
@@ -243,6 +327,11 @@ def window_dp(blocked, centre, wall, field, pts, q, cand, greedy, window, memo, 
     gfrom = np.full(m, -1, dtype=np.int64)
     for k in range(1, greedy.shape[0]):
         gfrom[pos[greedy[k]]] = pos[greedy[k - 1]]
+    # This point's chords sorted by (total length, ii), and what is known of each.
+    total = np.empty(window, dtype=np.float64)
+    start = np.empty(window, dtype=np.int64)
+    known = np.zeros(window, dtype=np.int8)  # 0 not walked, 1 visible, 2 blocked
+    slack = _DP_SLACK
     for jj in range(1, m):
         j = allc[jj]
         g = gfrom[jj]
@@ -250,14 +339,65 @@ def window_dp(blocked, centre, wall, field, pts, q, cand, greedy, window, memo, 
             i = allc[g]
             best[jj] = best[g] + math.hypot(pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1])
             prev[jj] = g
-        for ii in range(max(0, jj - window), jj):
+        lo = max(0, jj - window)
+        if not flip:
+            # Forward: the fold itself, walking every chord it reaches (see below).
+            for ii in range(lo, jj):
+                if best[ii] == np.inf or ii == g:
+                    continue
+                i = allc[ii]
+                d = best[ii] + math.hypot(pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1])
+                if d >= best[jj] - _DP_TIE:
+                    continue
+                if _visible(blocked, centre, wall, field, pts, q, i, j, memo, flip):
+                    best[jj] = d
+                    prev[jj] = ii
+            continue
+        nc = 0
+        for ii in range(lo, jj):
             if best[ii] == np.inf or ii == g:
                 continue
             i = allc[ii]
             d = best[ii] + math.hypot(pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1])
-            if d >= best[jj] - 1e-12:
+            p = nc
+            while p > 0 and total[p - 1] > d:
+                total[p] = total[p - 1]
+                start[p] = start[p - 1]
+                p -= 1
+            total[p] = d
+            start[p] = ii
+            nc += 1
+        # The shortest visible chord that could beat the greedy leg at all.
+        star = -1
+        for p in range(nc):
+            known[p] = 0
+        for p in range(nc):
+            if total[p] >= best[jj] - _DP_TIE:
+                break
+            if _visible(blocked, centre, wall, field, pts, q, allc[start[p]], j, memo, flip):
+                known[p] = 1
+                star = p
+                break
+            known[p] = 2
+        if star < 0:
+            continue
+        limit = total[star] + slack
+        for ii in range(lo, start[star] + 1):
+            if best[ii] == np.inf or ii == g:
                 continue
-            if _visible(blocked, centre, wall, field, pts, q, i, j, memo, flip):
+            p = 0
+            while start[p] != ii:
+                p += 1
+            d = total[p]
+            if d >= best[jj] - _DP_TIE:
+                continue
+            if known[p] == 1:
+                seen = True
+            elif known[p] == 2 or d > limit:
+                seen = False
+            else:
+                seen = _visible(blocked, centre, wall, field, pts, q, allc[ii], j, memo, flip)
+            if seen:
                 best[jj] = d
                 prev[jj] = ii
     if best[m - 1] == np.inf:
@@ -470,14 +610,15 @@ def candidates(pts, jumps):
 
 
 @njit(cache=True)
-def reduce_points(blocked, centre, wall, required, chord_req, res, pts, q_given, own_cells,
-                  cand, none_mode, radius, none_target, stride, lookahead, window, checks,
-                  passes):
+def reduce_points(blocked, centre, wall, required, chord_req, chord_top, res, pts, q_given,
+                  own_cells, cand, none_mode, radius, none_target, stride, lookahead, window,
+                  checks, passes):
     """`planner.reduction._reduce_points` in one call: the per-point targets, the route's own
     cells, then `reduce_and_audit` and the leg verdicts.
 
     ``required`` is the mode's requirement (metres) the per-point targets come from,
-    ``chord_req`` the field chords are held to; ``q_given`` has one target per point (NaN:
+    ``chord_req`` the field chords are held to and ``chord_top`` an upper bound of it (metres,
+    inf if not known: `leg_clears`' ``top``); ``q_given`` has one target per point (NaN:
     the cell's own) or is empty; ``radius`` and ``none_target`` are in cells. Returns the
     `reduce_and_audit` tuple followed by ``(below_target, below_radius, length, grid_length)``
     (cells).
@@ -500,7 +641,8 @@ def reduce_points(blocked, centre, wall, required, chord_req, res, pts, q_given,
     for i in range(own_cells.shape[0]):
         keys[i] = own_cells[i, 1] * width + own_cells[i, 0]
     own = _unique(keys)
-    field = (chord_req, 1.0 / res, floor, own)
+    scale = 1.0 / res
+    field = (chord_req, scale, floor, own, chord_top * scale)
     out = reduce_and_audit(blocked, centre, wall, field, pts, q, cand,
                            0.0 if none_mode else radius, floor, stride, lookahead, window,
                            checks, passes)

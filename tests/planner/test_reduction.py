@@ -393,7 +393,8 @@ def test_leg_check_is_sound_and_only_rejects_for_a_reason(seed, base, h, w):
     own = np.unique(rng.integers(0, h * w, 4)).astype(np.int64)
     a = rng.integers(0, [w, h]).astype(float)
     b = rng.integers(0, [w, h]).astype(float)
-    ok = leg_clears(blocked, centre, False, req, 1.0, 0.5, own, a[0], a[1], b[0], b[1], base)
+    ok = leg_clears(blocked, centre, False, req, 1.0, 0.5, own, a[0], a[1], b[0], b[1], base,
+                    float(req.max()))
     # Independent per-cell view: the exact clearance of the leg's stretch inside each cell
     # against that cell's target (requirement; own clearance for the path's own band cells).
     worst_strict = math.inf  # min over cells of clearance - max(base, T)
@@ -414,3 +415,250 @@ def test_leg_check_is_sound_and_only_rejects_for_a_reason(seed, base, h, w):
         assert worst_relaxed >= -1e-9
     else:
         assert worst_strict < 1e-9
+
+
+# -- the chord test's shortcuts (probe, 3x3 neighbourhood, clear disks) ------------------------
+
+
+def _blocked_union(blocked):
+    import shapely
+    from shapely.geometry import box
+
+    ys, xs = np.nonzero(blocked)
+    squares = [box(x - 0.5, y - 0.5, x + 0.5, y + 0.5) for x, y in zip(xs, ys, strict=True)]
+    return shapely.union_all(squares)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1e-6, 0.3, 0.7, 1.4]),
+       st.floats(0.0, 0.25))
+def test_probe_refuses_only_chords_that_come_too_close(seed, base, density):
+    """`_probe_fails` may refuse a chord only if some point of it really has clearance below
+    `base` (shapely's distance to the blocked squares, an independent oracle); and then the
+    full walk refuses it too."""
+    from shapely.geometry import LineString
+
+    from planner._clearance_kernels import leg_clears
+    from planner._reduction_kernels import _probe_fails
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(4, 30, 2)
+    blocked = rng.random((h, w)) < density
+    assume(blocked.any())
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    a = rng.integers(0, [w, h]).astype(float)
+    b = rng.integers(0, [w, h]).astype(float)
+    assume(not np.array_equal(a, b))
+    if not _probe_fails(blocked, centre, a[0], a[1], b[0], b[1], base):
+        return
+    assert LineString([a, b]).distance(_blocked_union(blocked)) < base
+    req = np.zeros((h, w))
+    own = np.zeros(0, dtype=np.int64)
+    assert not leg_clears(blocked, centre, False, req, 1.0, 1e-6, own, a[0], a[1], b[0], b[1],
+                          base, 0.0)
+
+
+def test_probe_refuses_a_chord_through_a_wall_without_walking_to_it():
+    from planner._reduction_kernels import _probe_fails
+    from planner.motion import motion_checker
+
+    blocked = np.zeros((9, 40), dtype=bool)
+    blocked[:, 20] = True
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    assert _probe_fails(blocked, centre, 0.0, 4.0, 39.0, 4.0, 1e-6)
+    # Clear of the wall: no verdict (the walk decides).
+    assert not _probe_fails(blocked, centre, 0.0, 4.0, 18.0, 4.0, 0.5)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.floats(1e-7, 1.2))
+def test_near_neighbourhood_gives_the_annulus_verdict(seed, need):
+    """`_near_min` (cell and 8 neighbours) against shapely's exact distance from the piece to
+    every blocked square of the map: the same "closer than `need`?" verdict whenever the
+    annulus it replaces would reach less than 1.5 cells."""
+    from shapely.geometry import LineString
+
+    from planner._clearance_kernels import TOL, _annulus_min, _near_min
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((7, 7)) < 0.3
+    blocked[3, 3] = bool(rng.random() < 0.1)
+    assume(blocked.any())
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    p0 = 3.0 + rng.uniform(-0.5, 0.5, 2)
+    p1 = 3.0 + rng.uniform(-0.5, 0.5, 2)
+    m = max(math.hypot(*(p0 - 3.0)), math.hypot(*(p1 - 3.0)))
+    hi = need + m + TOL
+    assume(hi < 1.5)
+    near = _near_min(3, 3, hi, blocked, p0[0], p0[1], p1[0], p1[1], need - TOL)
+    ring = _annulus_min(3, 3, centre[3, 3] - TOL, hi, blocked, p0[0], p0[1], p1[0], p1[1],
+                        np.inf, need - TOL)
+    exact = LineString([p0, p1]).distance(_blocked_union(blocked))
+    assert (near < need - TOL) == (ring < need - TOL)
+    if abs(exact - (need - TOL)) > 1e-9:
+        assert (near < need - TOL) == (exact < need - TOL)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1e-6, 0.4, 0.9]), st.floats(0.0, 0.05))
+def test_clear_disks_do_not_change_a_leg_verdict(seed, base, density):
+    """Large sparse maps, where `leg_clears` steps over cells inside disks it proved clear:
+    the verdict is the one of the walk that reads every cell (``top`` unknown), and it keeps
+    the independent bounds of `test_leg_check_is_sound_and_only_rejects_for_a_reason`."""
+    from planner._clearance_kernels import leg_clears
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(10, 40, 2)
+    blocked = rng.random((h, w)) < density
+    grid = OccupancyGrid(blocked=blocked)
+    centre = motion_checker(grid, "open").centre_cells
+    req = rng.uniform(0.0, 1.0, (h, w))
+    own = np.zeros(0, dtype=np.int64)
+    a = rng.integers(0, [w, h]).astype(float)
+    b = rng.integers(0, [w, h]).astype(float)
+    assume(not np.array_equal(a, b))
+    floor = 1e-6
+    ok = leg_clears(blocked, centre, False, req, 1.0, floor, own, a[0], a[1], b[0], b[1],
+                    base, float(req.max()))
+    full = leg_clears(blocked, centre, False, req, 1.0, floor, own, a[0], a[1], b[0], b[1],
+                      base, math.inf)
+    assert ok == full
+    worst_strict = worst_relaxed = math.inf
+    for y in range(h):
+        for x in range(w):
+            part = _clip_to_cell(a, b, x, y)
+            if part is None:
+                continue
+            t = max(req[y, x], floor)
+            c = segment_clearance_m(grid, part[0], part[1])
+            worst_strict = min(worst_strict, c - max(base, t))
+            worst_relaxed = min(worst_relaxed, c - max(base, t - math.sqrt(0.5)))
+    if ok:
+        assert worst_relaxed >= -1e-9
+    else:
+        assert worst_strict < 1e-9
+
+
+def test_requirement_bound_is_the_inflated_grids_largest_requirement():
+    from planner.inflation import inflate
+    from planner.reduction import _chord_top
+
+    grid = OccupancyGrid(blocked=np.eye(12, dtype=bool), resolution_m=0.5)
+    inflated = inflate(grid, DroneSpec(radius_m=0.3, safety_margin_m=0.4), mode="local")
+    assert _chord_top(inflated, None) == float(inflated.required_m.max())
+    assert "required_top" in inflated.derived  # kept with the grid
+    # A field given per call, or an object without the cache: no bound (disks off).
+    assert _chord_top(inflated, np.zeros(grid.shape)) == math.inf
+    loose = SimpleNamespace(grid=grid, required_m=np.ones(grid.shape))
+    assert _chord_top(loose, None) == math.inf
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 0.3))
+def test_step_audit_flags_exactly_the_steps_that_come_closer_than_their_target(seed, density):
+    """`audit_steps` (with its shortcut for steps whose ends are clear by half the step)
+    against shapely's exact distance from each step to the blocked squares."""
+    from shapely.geometry import LineString
+
+    from planner._reduction_kernels import audit_steps
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(4, 16, 2)
+    blocked = rng.random((h, w)) < density
+    assume(blocked.any())
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    # A random 8-connected walk of cell centres, with a random target per point.
+    pts = [rng.integers(0, [w, h])]
+    for _ in range(12):
+        step = pts[-1] + rng.integers(-1, 2, 2)
+        if (step != pts[-1]).any() and 0 <= step[0] < w and 0 <= step[1] < h:
+            pts.append(step)
+    assume(len(pts) > 1)
+    pts = np.array(pts, dtype=float)
+    q = rng.uniform(1e-6, 2.5, len(pts))
+    below_q, _ = audit_steps(blocked, centre, False, pts, q, 0.0)
+    union = _blocked_union(blocked)
+    for s in range(len(pts) - 1):
+        exact = LineString([pts[s], pts[s + 1]]).distance(union)
+        t = min(q[s], q[s + 1])
+        if abs(exact - t) > 1e-6:
+            assert bool(below_q[s]) == (exact < t), (s, exact, t)
+
+
+def _fold_reference(verdict, pts, cand, greedy, window):
+    """`window_dp`'s programme written out plainly in Python: every candidate chord in path
+    order, taken when visible and shorter by more than 1e-12 (the greedy leg first)."""
+    allc = sorted(set(cand.tolist()) | set(greedy.tolist()))
+    pos = {c: k for k, c in enumerate(allc)}
+    best = [math.inf] * len(allc)
+    prev = [-1] * len(allc)
+    best[0] = 0.0
+    gfrom = {pos[int(b)]: pos[int(a)] for a, b in itertools.pairwise(greedy)}
+    for jj in range(1, len(allc)):
+        j = allc[jj]
+        g = gfrom.get(jj, -1)
+        if g >= 0 and best[g] < math.inf:
+            best[jj] = best[g] + math.dist(pts[allc[g]], pts[j])
+            prev[jj] = g
+        for ii in range(max(0, jj - window), jj):
+            if best[ii] == math.inf or ii == g:
+                continue
+            d = best[ii] + math.dist(pts[allc[ii]], pts[j])
+            if d < best[jj] - 1e-12 and verdict(allc[ii], j):
+                best[jj], prev[jj] = d, ii
+    out, k = [], len(allc) - 1
+    while k >= 0:
+        out.append(allc[k])
+        k = prev[k]
+    return out[::-1]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.sampled_from([4, 12]))
+def test_programme_gives_the_folds_answer_in_both_forms(seed, window):
+    """`window_dp` forward (the plain fold) and reversed (`flip`: chords tried shortest
+    first, some never walked) against the Python fold above, all asking one verdict per
+    chord (the same walk for each)."""
+    from numba import types
+    from numba.typed import Dict
+
+    from planner import _reduction_kernels as rk
+    from planner._clearance_kernels import leg_clears
+    from planner.motion import motion_checker
+
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((40, 40)) < 0.2
+    blocked[[0, -1], :] = False
+    free = ~blocked
+    found = jps_search(free, (0, 0), (39, 39))
+    assume(found is not None and len(found.cells) > 8)
+    cells = np.asarray(found.cells, dtype=np.int64)
+    pts = cells.astype(np.float64)
+    n = len(pts)
+    centre = motion_checker(OccupancyGrid(blocked=blocked), "open").centre_cells
+    req = np.full(blocked.shape, 0.0)
+    own = np.zeros(0, dtype=np.int64)
+    q = np.full(n, 1e-6)
+    field = (req, 1.0, 1e-6, own, 0.0)
+    cache: dict[tuple[int, int], bool] = {}
+
+    def verdict(i, j):
+        if (i, j) not in cache:
+            cache[(i, j)] = bool(leg_clears(blocked, centre, False, req, 1.0, 1e-6, own,
+                                            pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], 1e-6,
+                                            0.0))
+        return cache[(i, j)]
+
+    cand = np.unique(np.concatenate((rk.candidates(pts, np.zeros((0, 2)))[0],
+                                     np.arange(0, n, 3)))).astype(np.int64)
+    greedy = np.arange(n, dtype=np.int64)  # grid steps: always-valid legs
+    want = _fold_reference(verdict, pts, cand, greedy, window)
+    for flip in (False, True):
+        memo = Dict.empty(key_type=types.int64, value_type=types.boolean)
+        got = rk.window_dp(blocked, centre, False, field, pts, q, cand, greedy, window, memo,
+                           n < 0 if not flip else n > 0)
+        assert got.tolist() == want
