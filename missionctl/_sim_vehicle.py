@@ -22,7 +22,7 @@ from missionctl._plan_files import load_scenario_map
 from missions import (
     HomePosition,
 )
-from missions.firmware import PX4
+from missions.firmware import PARAM_REAL32, PX4, profile_of
 from missions.scenario import (
     Scenario,
     is_site_map,
@@ -143,8 +143,25 @@ def _looks_like_ros_map(path: Path) -> bool:
     return "image:" in head and "resolution:" in head
 
 
+def boot_params(profile: str, vehicle: FlightSimulator) -> dict[str, float]:
+    """The autopilot's parameter values at boot for `vehicle`: the navigator's parameters
+    that the firmware's table holds (``WPNAV_SPEED`` / ``WPNAV_RADIUS`` / ...,
+    ``MPC_XY_CRUISE`` / ``NAV_ACC_RAD`` / ...), in its names and units, so that what a ground
+    station reads is what the flight model flies with."""
+    table = profile_of(profile).params.defaults
+    values = vehicle.navigator_params.to_params()
+    return {name: value if table[name][0] == PARAM_REAL32 else round(value)
+            for name, value in values.items() if name in table}  # fmt: skip
+
+
 class SimulatedVehicle:
-    """A loopback autopilot with a flight simulator, optionally behind a fault relay."""
+    """A loopback autopilot with a flight simulator, optionally behind a fault relay.
+
+    The autopilot boots with the simulator's navigator parameters (`boot_params`) and hands
+    its table to the simulator at start and after every PARAM_SET
+    (`FlightSimulator.set_vehicle_params`): a ground station that sets ``WPNAV_RADIUS`` or
+    ``MPC_XY_CRUISE`` changes how the vehicle flies, as on the real firmwares.
+    """
 
     def __init__(self, *, profile: str, listen: str, vehicle: FlightSimulator,
                  signing_key: bytes | None, capacity: int | None, faults: dict | None,
@@ -161,6 +178,8 @@ class SimulatedVehicle:
             signing_key=signing_key,
             capacity=capacity,
             heartbeat_hz=heartbeat_hz,
+            params=boot_params(profile, vehicle),
+            on_params=vehicle.set_vehicle_params,
         )
         self._faults = faults
         self._listen = (host, port)

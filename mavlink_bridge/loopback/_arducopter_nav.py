@@ -32,6 +32,18 @@ from mavlink_bridge.loopback._scurve import SCurve
 __all__ = ["ArduCopterNav", "ArduCopterParams"]
 
 
+# ArduPilot parameter -> (ArduCopterParams field, factor to its SI unit).
+_PARAM_UNITS = {"WPNAV_SPEED": ("wpnav_speed_m_s", 0.01), "WPNAV_RADIUS": ("wpnav_radius_m", 0.01),
+                "WPNAV_ACCEL": ("wpnav_accel_m_s2", 0.01),
+                "WPNAV_ACCEL_C": ("wpnav_accel_c_m_s2", 0.01),
+                "WPNAV_JERK": ("wpnav_jerk_m_s3", 1.0), "PSC_POSXY_P": ("psc_posxy_p", 1.0),
+                "PSC_VELXY_P": ("psc_velxy_p", 1.0),
+                "PSC_VELXY_I": ("psc_velxy_i", 1.0), "PSC_VELXY_D": ("psc_velxy_d", 1.0),
+                "PSC_VELXY_FLTE": ("psc_velxy_filt_hz", 1.0),
+                "ATC_INPUT_TC": ("atc_input_tc_s", 1.0),
+                "ANGLE_MAX": ("angle_max_deg", 0.01)}  # fmt: skip
+
+
 @dataclass(frozen=True, kw_only=True)
 class ArduCopterParams:
     """The ArduCopter parameters the simulated navigator reads, with the firmware's defaults
@@ -70,18 +82,14 @@ class ArduCopterParams:
     ) -> ArduCopterParams:
         """From ArduPilot parameter names and units; missing names keep the
         defaults, or the values of `base`."""
-        scale = {"WPNAV_SPEED": ("wpnav_speed_m_s", 0.01), "WPNAV_RADIUS": ("wpnav_radius_m", 0.01),
-                 "WPNAV_ACCEL": ("wpnav_accel_m_s2", 0.01),
-                 "WPNAV_ACCEL_C": ("wpnav_accel_c_m_s2", 0.01),
-                 "WPNAV_JERK": ("wpnav_jerk_m_s3", 1.0), "PSC_POSXY_P": ("psc_posxy_p", 1.0),
-                 "PSC_VELXY_P": ("psc_velxy_p", 1.0),
-                 "PSC_VELXY_I": ("psc_velxy_i", 1.0), "PSC_VELXY_D": ("psc_velxy_d", 1.0),
-                 "PSC_VELXY_FLTE": ("psc_velxy_filt_hz", 1.0),
-                 "ATC_INPUT_TC": ("atc_input_tc_s", 1.0),
-                 "ANGLE_MAX": ("angle_max_deg", 0.01)}  # fmt: skip
-        values = {field: float(params[name]) * k for name, (field, k) in scale.items()
+        values = {field: float(params[name]) * k for name, (field, k) in _PARAM_UNITS.items()
                   if name in params}  # fmt: skip
         return dataclasses.replace(base, **values) if base is not None else cls(**values)
+
+    def to_params(self) -> dict[str, float]:
+        """These values by ArduPilot parameter name, in its units (cm, cm/s, cdeg): the
+        inverse of `from_params`, e.g. a simulated vehicle's boot table."""
+        return {name: getattr(self, field) / k for name, (field, k) in _PARAM_UNITS.items()}
 
     @property
     def accel_max_m_s2(self) -> float:

@@ -33,6 +33,15 @@ from dataclasses import dataclass
 __all__ = ["PX4Nav", "PX4Params"]
 
 
+# PX4 parameter -> PX4Params field (the same units).
+_PARAM_NAMES = {"MPC_XY_CRUISE": "mpc_xy_cruise_m_s", "MPC_XY_VEL_MAX": "mpc_xy_vel_max_m_s",
+                "MPC_ACC_HOR": "mpc_acc_hor_m_s2", "MPC_JERK_AUTO": "mpc_jerk_auto_m_s3",
+                "MPC_XY_TRAJ_P": "mpc_xy_traj_p", "MPC_XY_ERR_MAX": "mpc_xy_err_max_m",
+                "NAV_ACC_RAD": "nav_acc_rad_m", "MPC_XY_P": "mpc_xy_p",
+                "MPC_XY_VEL_P_ACC": "mpc_xy_vel_p_acc", "MPC_XY_VEL_I_ACC": "mpc_xy_vel_i_acc",
+                "MPC_XY_VEL_D_ACC": "mpc_xy_vel_d_acc"}  # fmt: skip
+
+
 @dataclass(frozen=True, kw_only=True)
 class PX4Params:
     """The PX4 parameters the simulated navigator reads, with the firmware's defaults
@@ -61,16 +70,16 @@ class PX4Params:
     ) -> PX4Params:
         """From PX4 parameter names; missing names keep the
         defaults, or the values of `base`."""
-        names = {"MPC_XY_CRUISE": "mpc_xy_cruise_m_s", "MPC_XY_VEL_MAX": "mpc_xy_vel_max_m_s",
-                 "MPC_ACC_HOR": "mpc_acc_hor_m_s2", "MPC_JERK_AUTO": "mpc_jerk_auto_m_s3",
-                 "MPC_XY_TRAJ_P": "mpc_xy_traj_p", "MPC_XY_ERR_MAX": "mpc_xy_err_max_m",
-                 "NAV_ACC_RAD": "nav_acc_rad_m", "MPC_XY_P": "mpc_xy_p",
-                 "MPC_XY_VEL_P_ACC": "mpc_xy_vel_p_acc", "MPC_XY_VEL_I_ACC": "mpc_xy_vel_i_acc",
-                 "MPC_XY_VEL_D_ACC": "mpc_xy_vel_d_acc"}  # fmt: skip
-        values = {field: float(params[name]) for name, field in names.items() if name in params}
+        values = {field: float(params[name]) for name, field in _PARAM_NAMES.items()
+                  if name in params}  # fmt: skip
         if "SIH_KDV" in params:
             values["drag_per_s"] = float(params["SIH_KDV"]) / float(params.get("SIH_MASS", 1.0))
         return dataclasses.replace(base, **values) if base is not None else cls(**values)
+
+    def to_params(self) -> dict[str, float]:
+        """These values by PX4 parameter name (the inverse of `from_params`, without the
+        SIH airframe's drag), e.g. a simulated vehicle's boot table."""
+        return {name: getattr(self, field) for name, field in _PARAM_NAMES.items()}
 
 
 class _Axis:
