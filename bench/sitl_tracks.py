@@ -86,7 +86,7 @@ from sitl_process import (  # noqa: E402  (the sitl tier's launcher: one for bot
 from mavlink_bridge import MissionClient, connect  # noqa: E402
 from mavlink_bridge._mavlink import mavlink  # noqa: E402
 from mavlink_bridge.errors import CommandRejected, TransferTimeout  # noqa: E402
-from mavlink_bridge.external_flight import _Flight, fly_uploaded_mission  # noqa: E402
+from mavlink_bridge.external_flight import FlightWatch, fly_uploaded_mission  # noqa: E402
 from missionctl._fly import ardupilot_params  # noqa: E402
 from missions import (  # noqa: E402
     ChangeSpeed,
@@ -143,7 +143,7 @@ def _boot_sitl(firmware: str, binary: Path, workdir: Path, instance: int | None)
 # -- the ground station's part of a flight ---------------------------------------------------
 
 
-class Flight(_Flight):
+class Flight(FlightWatch):
     """Commands, parameters (`external_flight`'s) and a GLOBAL_POSITION_INT log in the vehicle's
     own time (``time_boot_ms``) over one link to the vehicle."""
 

@@ -30,7 +30,7 @@ from missions.firmware import profile_of
 from missions.items import Command
 from missions.mission import Mission
 
-__all__ = ["ExternalFlight", "fly_uploaded_mission"]
+__all__ = ["ExternalFlight", "FlightWatch", "fly_uploaded_mission"]
 
 _ACCEPTED = (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS)
 _EARTH_RADIUS_M = 6378137.0
@@ -63,7 +63,11 @@ class ExternalFlight:
     statustext: tuple[str, ...] = ()
 
 
-class _Flight:
+class FlightWatch:
+    """What a ground station knows of a flight from the vehicle's messages: give it every
+    message the link delivers (`observe`; also while commands are being acknowledged, so
+    nothing sent meanwhile is missed) and ask `mission_finished`."""
+
     def __init__(
         self, link, clock: Callable[[], float], on_message: Callable[[object], None] | None = None
     ) -> None:
@@ -106,6 +110,31 @@ class _Flight:
                 self.reached.append(int(message.seq))
         elif kind == "STATUSTEXT":
             self.texts.append(str(message.text))
+
+    def mission_finished(self, mission: Mission) -> bool:
+        """Whether the vehicle has flown `mission` (numbered as uploaded) to its end.
+
+        A mission ending in LAND / RTL: its last item was current while armed, or it or the
+        item before it was reached, and the vehicle disarmed after flying. Neither firmware
+        reports MISSION_ITEM_REACHED for its final LAND, and ArduCopter 4.7 makes item 1
+        current again as it disarms (seen on SITL), so "current now" is not enough. Judged
+        from several kinds of message, each sent more than once (MISSION_CURRENT and
+        HEARTBEAT are periodic), a lossy link does not hide the end. Otherwise: the last
+        item's MISSION_ITEM_REACHED.
+        """
+        last_seq = len(mission.items) - 1
+        lands = bool(mission.items) and mission.items[-1].command in (
+            Command.NAV_LAND,
+            Command.NAV_RETURN_TO_LAUNCH,
+        )
+        if not lands:
+            return last_seq in self.reached
+        at_end = (
+            last_seq in self.reached
+            or last_seq in self.ever_current
+            or (last_seq - 1) in self.reached
+        )
+        return at_end and self.was_armed and not self.armed
 
     def pump(self, seconds: float) -> None:
         deadline = self.clock() + seconds
@@ -231,7 +260,7 @@ def fly_uploaded_mission(
         The vehicle still refused to arm or start after `ready_timeout_s`.
     TransferTimeout, LinkError
     """
-    flight = _Flight(link, clock, on_message)
+    flight = FlightWatch(link, clock, on_message)
     # GLOBAL_POSITION_INT (33) every 50 ms. A vehicle that refuses keeps its own rate (the
     # samples are then sparser, which the clearance measurement between them tolerates).
     flight.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 33, 50_000)
@@ -263,29 +292,11 @@ def fly_uploaded_mission(
         flight.command_until_accepted(*arm, limit_s=ready_timeout_s)
         started = clock()
         flight.command_until_accepted(mavlink.MAV_CMD_MISSION_START, 0, 0, limit_s=10.0)
-    last_seq = len(mission.items) - 1
-    lands = bool(mission.items) and mission.items[-1].command in (
-        Command.NAV_LAND,
-        Command.NAV_RETURN_TO_LAUNCH,
-    )
     finished = False
     deadline = started + flight_timeout_s
     while clock() < deadline:
         flight.pump(0.2)
-        if lands:
-            # Neither firmware reports MISSION_ITEM_REACHED for its final LAND: the end is the
-            # disarm after landing once that item was current, or after the item before it was
-            # reached. (ArduCopter 4.7 makes item 1 current again as it disarms, so "current
-            # now" is not enough: seen on SITL, the flight was never called finished.)
-            at_end = (
-                last_seq in flight.reached
-                or last_seq in flight.ever_current
-                or (last_seq - 1) in flight.reached
-            )
-            done = at_end and flight.was_armed and not flight.armed
-        else:
-            done = last_seq in flight.reached
-        if done:
+        if flight.mission_finished(mission):
             finished = True
             break
     return ExternalFlight(

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge._mavlink import mavlink
 from mavlink_bridge.client import upload_mission
 from mavlink_bridge.errors import (
     FlightCheckError,
 )
+from mavlink_bridge.external_flight import FlightWatch
 from mavlink_bridge.loopback.flight import (
     ArduCopterParams,
     FlightParams,
@@ -27,7 +27,7 @@ from mavlink_bridge.loopback.flight import (
 )
 from mavlink_bridge.signing import load_key
 from mavlink_bridge.transfer import TransferConfig
-from mavlink_bridge.transfers import CommandTransfer, run_on_link
+from mavlink_bridge.transfers import CommandTransfer, MessageRouter, run_on_link
 from missionctl._flight_check import trajectory_clearance
 from missionctl._plan_files import (
     ModeComparison,
@@ -287,37 +287,32 @@ def max_deviation_m(trajectory_xy: np.ndarray, polyline_xy: np.ndarray,
     return float(distance.max() * resolution_m)
 
 
-def _command(link, command: int, params: tuple[float, ...], *, timeout_s: float = 1.5,
-             retries: int = 3) -> None:
+def _command(link, command: int, params: tuple[float, ...], *, router: MessageRouter,
+             timeout_s: float = 1.5, retries: int = 3) -> None:
     """``COMMAND_LONG`` until its ``COMMAND_ACK`` (retransmitted, ``confirmation`` counting
     up as the spec asks): the ground station's sans-I/O `CommandTransfer`, which checks the
-    ACK's source and command."""
+    ACK's source and command. Every message received meanwhile also goes to `router`'s
+    listeners (the flight watch)."""
     transfer = CommandTransfer(target=link.target, command=command, params=params,
                                config=TransferConfig(timeout_s=timeout_s, max_retries=retries),
                                in_progress_is_done=True)
-    run_on_link(transfer, link)
+    run_on_link(transfer, link, router=router)
 
 
-def _wait_for_flight(link, mission: Mission, *, timeout_s: float) -> tuple[bool, tuple[int, ...]]:
-    """Watch the link until the last item is reached (and, if landing, the disarm)."""
-    last_seq = len(mission.items) - 1
-    lands = mission.items[-1].command in (Command.NAV_LAND, Command.NAV_RETURN_TO_LAUNCH)
-    reached: list[int] = []
-    disarmed = False
+def _wait_for_flight(watch: FlightWatch, mission: Mission, *, timeout_s: float) -> bool:
+    """Watch the link until the vehicle has flown the mission to its end (and, if landing,
+    disarmed): `FlightWatch.mission_finished`, as `missionctl fly` judges a real vehicle.
+
+    The watch has seen every message since before the arm command: at the demo's time
+    scale the whole flight can pass while an unacknowledged MISSION_START is retried, and
+    over a lossy link any one MISSION_ITEM_REACHED may be lost (a real vehicle sends each
+    once), so the end is not judged from those alone."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        message = link.recv(0.2)
-        if message is None:
-            continue
-        kind = message.get_type()
-        if kind == "MISSION_ITEM_REACHED" and (not reached or reached[-1] != message.seq):
-            reached.append(int(message.seq))
-        elif kind == "HEARTBEAT" and message.get_srcSystem() == link.target.system:
-            armed = bool(message.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            disarmed = not armed and last_seq in reached
-        if last_seq in reached and (disarmed or not lands):
-            return True, tuple(reached)
-    return False, tuple(reached)
+        if watch.mission_finished(mission):
+            return True
+        watch.pump(0.2)
+    return watch.mission_finished(mission)
 
 
 def _estimated_flight_s(plan: PlanResult) -> float:
@@ -427,11 +422,17 @@ def run_demo(
             # The firmware is detected from the autopilot's heartbeat, as for a real vehicle.
             upload = upload_mission(link, plan.mission, verify=True, progress=progress)
             started = time.monotonic()
-            _command(link, 400, (1.0,))  # MAV_CMD_COMPONENT_ARM_DISARM: arm
-            _command(link, 300, (0.0, 0.0))  # MAV_CMD_MISSION_START: from the current item
+            # Judged from the telemetry over the link, as a ground station would: watched from
+            # before the arm command on.
+            watch = FlightWatch(link, time.monotonic)
+            router = MessageRouter(target=link.target,
+                                   listeners=[lambda message, _now: watch.observe(message)])
+            _command(link, 400, (1.0,), router=router)  # MAV_CMD_COMPONENT_ARM_DISARM: arm
+            # MAV_CMD_MISSION_START: from the current item
+            _command(link, 300, (0.0, 0.0), router=router)
             budget = _estimated_flight_s(plan) * 3.0 / time_scale + 10.0
-            # Judged from the telemetry over the link, as a ground station would.
-            finished, reached = _wait_for_flight(link, plan.mission, timeout_s=budget)
+            finished = _wait_for_flight(watch, plan.mission, timeout_s=budget)
+            reached = tuple(watch.reached)
             wall = time.monotonic() - started
     trajectory = simulator.trajectory()
     if len(trajectory) == 0:

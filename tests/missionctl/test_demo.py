@@ -107,7 +107,11 @@ def test_demo_through_a_lossy_link_still_verifies(capsys, tmp_path):
     report = json.loads(out)
     assert report["faults"]["loss"] == 0.1
     assert report["upload"]["verified"] and report["upload"]["retries"] > 0
-    assert report["flight"]["clearance_ok"]
+    # The ground station saw the flight end (mission over, landed, disarmed) from the
+    # telemetry that crossed the lossy link, and the vehicle did fly the route to the goal.
+    flight = report["flight"]
+    assert flight["finished"] and flight["clearance_ok"]
+    assert flight["flown_length_m"] >= 0.9 * report["plan"]["length_m"]
 
 
 def test_demo_with_a_signing_key_signs_both_ends(capsys, tmp_path):
