@@ -428,6 +428,9 @@ def run_demo(
             router = MessageRouter(target=link.target,
                                    listeners=[lambda message, _now: watch.observe(message)])
             _command(link, 400, (1.0,), router=router)  # MAV_CMD_COMPONENT_ARM_DISARM: arm
+            # Accepted: armed now, even if no HEARTBEAT says so before the end (at --speedup
+            # 200 the whole flight can pass between two of the vehicle's heartbeats).
+            watch.armed = watch.was_armed = True
             # MAV_CMD_MISSION_START: from the current item
             _command(link, 300, (0.0, 0.0), router=router)
             budget = _estimated_flight_s(plan) * 3.0 / time_scale + 10.0
