@@ -14,16 +14,27 @@ radius is ``WPNAV_RADIUS``, which governs every corner whatever the item's param
   after the corner (+ = outside), and ``max_offset_next_leg_m`` the largest |offset| between a
   quarter and a half of the next leg (what is carried into it).
 
-Which flights measure the firmware (README "Tracking envelope on PX4 SITL"): PX4's SIH
-simulates in real time on the wall clock, so a SIH starved of CPU flies worse than the firmware
-does (its estimator and controllers run late against a physics that does not wait). A PX4
-track measures the firmware only when the machine's highest 1-minute load average during the
-flight (``load_avg_1m_max``, recorded by sitl_tracks.py) is known and below `LOAD_LIMIT`
-(2.5 on this 2-core machine); the others are kept in tests/data/tracks, listed in the
-envelope's ``excluded_tracks`` with the reason, and used for nothing. (The vehicle's own clock
-does not show it: GLOBAL_POSITION_INT's time_boot_ms stays regular at any load.) ArduCopter's
-SITL steps its physics with the firmware's scheduler on simulated time: load slows it down
-but does not change what it flies, so every ArduCopter track is used.
+Which flights measure the firmware (README "Tracking envelope on PX4 SITL"): PX4's SIH steps
+its physics in lockstep with PX4's work queues, but the navigator, commander and MAVLink run as
+their own threads on the wall clock; on a loaded machine at full speed they run late against
+the simulated time (a 90-degree corner at 2 m/s stalled half a second: the track shows a step).
+A track flown at full speed measures the firmware only when the machine's highest 1-minute load
+average during the flight (``load_avg_1m_max``) is known and below `LOAD_LIMIT` (2.5 on this
+2-core machine). A track flown slowed down (``PX4_SIM_SPEED_FACTOR`` <= `SLOWED_FACTOR`, 0.5:
+two wall seconds per simulated second, the headroom those threads need) measures it at any
+load. The others are kept in tests/data/tracks, listed in the envelope's ``excluded_tracks``
+with the reason, and used for nothing. ArduCopter's SITL steps its physics with the firmware's
+scheduler on simulated time: load slows it down but does not change what it flies, so every
+ArduCopter track is used.
+
+PX4 SIH flies differently every time (its GPS and IMU noise are drawn from rand() shared by
+threads: flight-to-flight spread ~0.3 m at a corner), so a corner's value is a bound on the
+next flight, not the worst flight so far: per (speed, turn, radius) cell over its flights,
+``mean + t(0.99, df) * s * sqrt(1 + 1/n)`` (the one-sided 99 % prediction bound for one more
+flight under a normal spread), ``s`` pooled over the cells flown at that speed (df = flights -
+cells), and never below the worst flight (``corner_bounds``, ``hold_corner_bounds``; the
+straight-leg cross-track error the same way per speed). ArduCopter's repeat flights differ by
+millimetres, so its bounds are its flights.
 
 Each corner is measured in a window from half-way along its incoming leg to half-way along its
 outgoing leg (legs are 12 m, or 4 s of flight when longer). Usage::
@@ -66,13 +77,17 @@ def envelope_path(firmware: str, version: str) -> Path:
     return ENVELOPES / f"{name}-{number}.json"
 
 
-# A PX4 (SIH) flight measures the firmware below this 1-minute load average (module doc).
+# A PX4 (SIH) flight at full speed measures the firmware below this 1-minute load average;
+# one flown slowed down (PX4_SIM_SPEED_FACTOR <= SLOWED_FACTOR) at any load (module doc).
 LOAD_LIMIT = 2.5
+SLOWED_FACTOR = 0.5
 
 
 def exclusion(doc: dict) -> str | None:
     """Why a track does not measure the firmware (module doc), or None when it does."""
     if doc["firmware"] != "px4":
+        return None
+    if doc.get("px4_sim_speed_factor", 1.0) <= SLOWED_FACTOR + 1e-9:
         return None
     load = doc.get("load_avg_1m_max")
     if load is None:
@@ -80,6 +95,75 @@ def exclusion(doc: dict) -> str | None:
     if load >= LOAD_LIMIT:
         return f"load {load:g} >= {LOAD_LIMIT:g} during the flight (SIH starved)"
     return None
+
+
+# The envelope's value for a corner is a bound on the next flight, not the worst flight so
+# far (module doc): mean + t * s * sqrt(1 + 1/n), the one-sided prediction bound at this
+# quantile, s pooled over the cells flown at one speed; never below the worst flight.
+BOUND_QUANTILE = 0.99
+BOUND_METRICS = ("outside_m", "inside_m", "max_offset_next_leg_m")
+
+
+def _prediction_bound(values: list[float], mean: float, sd: float | None, df: int) -> float:
+    if sd is None or df < 1:
+        return max(values)  # no repeated flight anywhere at this speed: the one flight
+    from scipy import stats
+
+    t = float(stats.t.ppf(BOUND_QUANTILE, df))
+    return max(max(values), mean + t * sd * math.sqrt(1.0 + 1.0 / len(values)))
+
+
+def corner_bounds(entries: list[dict]) -> list[dict]:
+    """Per (speed, turn, radius) cell: flights, mean, pooled sd and bound of each metric.
+
+    A cell whose (speed, radius) pair missed a corner on any flight is marked ``missed``
+    (the envelope does not use it)."""
+    cells: dict[tuple[float, float, float], list[dict]] = {}
+    for e in entries:
+        key = (e["speed_m_s"], float(round(e["turn_deg"])), e["acceptance_radius_m"])
+        cells.setdefault(key, []).append(e)
+    missed = {(e["speed_m_s"], e["acceptance_radius_m"]) for e in entries if e.get("missed")}
+    pooled: dict[tuple[float, str], tuple[float | None, int]] = {}
+    for speed in sorted({k[0] for k in cells}):
+        for metric in BOUND_METRICS:
+            squares, df = 0.0, 0
+            for key, flights in cells.items():
+                if key[0] != speed or len(flights) < 2:
+                    continue
+                values = np.array([f[metric] for f in flights])
+                squares += float(((values - values.mean()) ** 2).sum())
+                df += len(values) - 1
+            pooled[(speed, metric)] = (math.sqrt(squares / df) if df else None, df)
+    out = []
+    for (speed, turn, radius), flights in sorted(cells.items()):
+        row: dict = {"speed_m_s": speed, "turn_deg": turn, "acceptance_radius_m": radius,
+                     "flights": len(flights), "missed": (speed, radius) in missed}  # fmt: skip
+        for metric in BOUND_METRICS:
+            values = [float(f[metric]) for f in flights]
+            mean = float(np.mean(values))
+            sd, df = pooled[(speed, metric)]
+            row[metric] = round(_prediction_bound(values, mean, sd, df), 3)
+            row[f"{metric[:-2]}_mean_m"] = round(mean, 3)
+            row[f"{metric[:-2]}_max_m"] = round(max(values), 3)
+            row[f"{metric[:-2]}_pooled_sd_m"] = None if sd is None else round(sd, 3)
+            row[f"{metric[:-2]}_df"] = df
+        out.append(row)
+    return out
+
+
+def straight_bounds(straight: list[dict]) -> list[dict]:
+    """Per speed: the cross-track error's bound over the first legs flown at that speed."""
+    out = []
+    for speed in sorted({e["speed_m_s"] for e in straight}):
+        values = [float(e["cross_track_m"]) for e in straight if e["speed_m_s"] == speed]
+        mean = float(np.mean(values))
+        sd = float(np.std(values, ddof=1)) if len(values) > 1 else None
+        out.append({"speed_m_s": speed,
+                    "cross_track_m": round(_prediction_bound(values, mean, sd, len(values) - 1), 3),
+                    "flights": len(values), "mean_m": round(mean, 3),
+                    "max_m": round(max(values), 3),
+                    "sd_m": None if sd is None else round(sd, 3)})  # fmt: skip
+    return out
 
 
 _EARTH_M_PER_DEG = 6378137.0 * math.pi / 180.0
@@ -471,9 +555,6 @@ def build(firmware: str = "px4") -> dict:
             | {"measures_firmware": exclusion(doc) is None, "track": path.name}
         )  # fmt: skip
     straight.sort(key=lambda e: (e["hold_s"], e["speed_m_s"], e["acceptance_radius_m"]))
-    by_speed: dict[float, float] = {}
-    for e in straight:
-        by_speed[e["speed_m_s"]] = max(by_speed.get(e["speed_m_s"], 0.0), e["cross_track_m"])
     loads = sorted(
         {tuple(json.loads(p.read_text()).get("load_average_before") or ())
          for p in TRACKS.glob(f"{firmware}_*.json")} - {()}
@@ -504,8 +585,16 @@ def build(firmware: str = "px4") -> dict:
             "behind (the first leg, from a hover after the takeoff, to half-way)",
             "load_avg_1m_max": "the recording machine's highest 1-minute load average during "
             "the flight (SIH runs in real time; null: not recorded)",
-            "excluded_tracks": f"PX4 tracks that do not measure the firmware (load not "
-            f"recorded, or >= {LOAD_LIMIT:g}): kept in tests/data/tracks, used for nothing",
+            "excluded_tracks": f"PX4 tracks that do not measure the firmware (flown at full "
+            f"speed with the load not recorded, or >= {LOAD_LIMIT:g}): kept in "
+            "tests/data/tracks, used for nothing",
+            "corner_bounds": "per (speed, turn, radius) over its flights: outside_m, inside_m, "
+            "max_offset_next_leg_m are bounds on the next flight, mean + t(q, df) * s * "
+            "sqrt(1 + 1/n) with s pooled over the cells of that speed (never below the worst "
+            "flight); *_mean_m, *_max_m, *_pooled_sd_m, *_df the statistics; the envelope "
+            "look-up uses the bounds",
+            "px4_sim_speed_factor": f"PX4 flights slowed to <= {SLOWED_FACTOR:g} simulated "
+            "seconds per wall second measure the firmware at any load",
             "measures_firmware": "wall_door / family flights: flown at a load that measures "
             "the firmware (the same rule)",
         },
@@ -514,9 +603,10 @@ def build(firmware: str = "px4") -> dict:
         "corners": entries,
         "hold_corners": holds,
         "straight_legs": straight,
-        "straight_cross_track_m": [
-            {"speed_m_s": v, "cross_track_m": by_speed[v]} for v in sorted(by_speed)
-        ],
+        "straight_cross_track_m": straight_bounds(straight),
+        "corner_bounds": corner_bounds(entries),
+        "hold_corner_bounds": corner_bounds(holds),
+        "bound_quantile": BOUND_QUANTILE,
         "acceptance_radius_floor": acceptance_floor(entries, small),
         "small_acceptance_radius": small,
         "wall_door": doors,

@@ -127,13 +127,17 @@ LAUNCH_PARAMS = {
 }
 
 
+PX4_SPEED_FACTOR: float | None = None
+
+
 def _boot_sitl(firmware: str, binary: Path, workdir: Path, instance: int | None) -> SitlProcess:
     if firmware == "px4":
         # SIH simulates in real time: starved of CPU on a loaded machine (a compiler on every
         # core) its estimator fails and the vehicle never leaves the ground. It needs little
         # CPU, but on time: raised a little where we may (root).
         return start_px4(binary, workdir, home=HOME, instance=instance,
-                         params=LAUNCH_PARAMS["px4"], nice=-5)  # fmt: skip
+                         params=LAUNCH_PARAMS["px4"], nice=-5,
+                         speed_factor=PX4_SPEED_FACTOR)  # fmt: skip
     process = start_ardupilot(binary, workdir, home=HOME, instance=instance,
                               params=LAUNCH_PARAMS["ardupilot"])  # fmt: skip
     wait_port(process)
@@ -190,13 +194,15 @@ class Flight(FlightWatch):
         accepted(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, limit_s=120.0)
         accepted(mavlink.MAV_CMD_MISSION_START, 0.0, float(last_seq), limit_s=10.0)
         started = time.monotonic()
-        deadline = started + limit_s
+        # Limits are simulated seconds: SIH slowed down (PX4_SIM_SPEED_FACTOR < 1) takes longer.
+        wall_per_sim_s = 1.0 / (PX4_SPEED_FACTOR or 1.0)
+        deadline = started + limit_s * wall_per_sim_s
         while time.monotonic() < deadline:
             self.pump(0.5)
             if self.was_armed and not self.armed:
                 break
             climbed = max((s[3] for s in self.track), default=0)
-            if time.monotonic() - started > 40.0 and climbed < 2000:
+            if time.monotonic() - started > 40.0 * wall_per_sim_s and climbed < 2000:
                 break  # never left the ground (a starved SIH, see _boot_sitl): give up
         self.recording = False
         finished = self.was_armed and not self.armed
@@ -622,6 +628,8 @@ def _fly_job(
     # The machine's load while it flew: SIH runs in real time, a starved one flies badly.
     meta["load_avg_1m_max"] = round(max(flight.load_max, load[0]), 2)
     meta["host_cpus"] = os.cpu_count()
+    if firmware == "px4":
+        meta["px4_sim_speed_factor"] = PX4_SPEED_FACTOR or 1.0
     if firmware == "ardupilot":
         meta["note"] = (
             "ArduCopter ignores a waypoint's acceptance radius (param2): WPNAV_RADIUS governs "
@@ -636,7 +644,7 @@ def _fly_job(
         f"{name}: finished {finished}, {time.monotonic() - t:.0f} s, load {load[0]:.2f}"
         f"-{meta['load_avg_1m_max']:.2f}, "
         f"{len(doc['track']['t_ms'])} samples kept, reached {len(flight.reached_at)} -> "
-        f"{path.relative_to(REPO)}"
+        f"{path.relative_to(REPO) if path.is_relative_to(REPO) else path}"
         + (f", flown {doc['flown_min_clearance_m']:.3f} m planned "
            f"{doc['planned_min_clearance_m']:.3f} m"
            if kind == "wall_door" or kind in FAMILY else ""),
@@ -703,7 +711,15 @@ def main(argv=None) -> int:
         "--skip-existing", action="store_true", help="skip missions whose track file exists"
     )
     parser.add_argument("--instance", type=int, help="SITL instance (PX4 default: 200..249)")
-    return run(parser.parse_args(argv))
+    parser.add_argument("--px4-speed-factor", type=float,
+                        help="PX4_SIM_SPEED_FACTOR (SIH's simulated seconds per wall second)")
+    parser.add_argument("--out", type=Path, help="write the tracks here (default tests/data/tracks)")
+    args = parser.parse_args(argv)
+    global PX4_SPEED_FACTOR, TRACKS
+    PX4_SPEED_FACTOR = args.px4_speed_factor
+    if args.out is not None:
+        TRACKS = args.out
+    return run(args)
 
 
 if __name__ == "__main__":

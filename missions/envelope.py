@@ -17,6 +17,11 @@ speed: no corner within half a leg). A collinear waypoint (turn below 1 degree) 
 the straight-flight cross-track error. ``acceptance_radius_floor`` holds the smallest
 acceptance radius the vehicle met at every measured corner without circling.
 
+Where a corner was flown several times (PX4 SIH flies differently every time) the file's
+``corner_bounds`` / ``hold_corner_bounds`` hold a bound on the next flight per combination (the
+99 % one-sided prediction bound, never below the worst flight: bench/sitl_envelope.py), and the
+look-up uses those; the straight-flight error is bounded the same way.
+
 `TrackingEnvelope.corner` answers for any corner inside the measured ranges with the worst of
 the measured combinations that bracket it (the next measured speed and turn angle at or above,
 both measured radii around it): never an interpolation below a measurement. Outside the
@@ -97,8 +102,10 @@ class TrackingEnvelope:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrackingEnvelope:
-        table = _corner_table(data["corners"])
-        hold = _corner_table(data.get("hold_corners", ()))
+        # The bounds on the next flight where the file has them (several flights per corner:
+        # bench/sitl_envelope.py), else the worst recorded flight.
+        table = _corner_table(data.get("corner_bounds") or data["corners"])
+        hold = _corner_table(data.get("hold_corner_bounds") or data.get("hold_corners", ()))
         straight = tuple(
             sorted(
                 (float(e["speed_m_s"]), float(e["cross_track_m"]))

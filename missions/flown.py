@@ -9,7 +9,10 @@ legs has clearance >= (the legs' clearance there) - d (clearance is 1-Lipschitz)
 - corner i keeps r when ``min clearance of the segments within reach of it - r >= deviation``;
   "within reach" is every segment that starts or ends within `window_m` (half a measured leg,
   where the envelope's carried offset was measured) of the corner, along the route;
-- segment j keeps r when ``its clearance - r >= cross-track error at its speed``.
+- segment j keeps r when ``its clearance - r >= cross-track error at its speed``;
+- the goal keeps r when the segments within reach of it leave the deviation of a stop there
+  (the vehicle brakes to the goal and lands: measured as a stop at a corner, the worst over
+  the measured turns) at the speed it arrives with; the last leg is slowed until it does.
 
 `plan_flown` chooses, per corner, the fastest measured speed (not above the cruise speed) and
 the acceptance radius that keep this; where no speed does while flying through, a stop at the
@@ -156,6 +159,14 @@ def _deviation(envelope: TrackingEnvelope, speed: float, turn: float, radius: fl
         ).worst_m
     except MissionValueError:
         return math.inf
+
+
+def _stop_deviation(envelope: TrackingEnvelope, speed: float, radius: float) -> float:
+    """The worst deviation of a stop at a waypoint flown at `speed` (any measured turn): how
+    far the vehicle strays braking to the goal and holding there. Infinite where no stop was
+    measured at that speed and radius."""
+    turns = sorted({k[1] for k in envelope._hold})
+    return max((_deviation(envelope, speed, t, radius, True) for t in turns), default=math.inf)
 
 
 def _window_segments(lengths_m: np.ndarray, corner: int, window_m: float) -> list[int]:
@@ -322,6 +333,25 @@ def plan_flown(
                     )  # fmt: skip
                 corner_speed[i], radius[i], hold[i], deviation[i] = choice
             radius[n - 1] = radius_set[0] if single_radius else min(radius_set)
+            if envelope._hold:
+                # The goal: the vehicle brakes to a stop over it and lands there (measured as
+                # a stop at a corner, `hold_corners`): the fastest arrival whose stop fits.
+                window = max(6.0, 2.0 * cruise_speed_m_s)
+                slack = float(slack_seg[_window_segments(lengths, n - 1, window)].min())
+                window_slack[n - 1] = slack
+                fits = [(s, _stop_deviation(envelope, s, radius[n - 1]))
+                        for s in sorted(speeds, reverse=True)]  # fmt: skip
+                fit = next(((s, d) for s, d in fits if d <= slack + 1e-9), None)
+                if fit is None:
+                    need, at_speed = min((d, s) for s, d in fits)
+                    raise FlownClearanceError(
+                        f"the goal at cell ({p[-1][0]:g}, {p[-1][1]:g}): clearance leaves "
+                        f"{slack:.3f} m over the drone radius {radius_m:g} m, but "
+                        f"{envelope.firmware_version} strays {need:.3f} m stopping there even "
+                        f"at {at_speed:g} m/s (short by {need - slack:.3f} m)",
+                        where="the goal", shortfall_m=need - slack,
+                    )  # fmt: skip
+                corner_speed[n - 1], deviation[n - 1] = fit
             failure = None
             break
         except FlownClearanceError as exc:
@@ -367,6 +397,18 @@ def plan_flown(
     # limits may have lowered below the corner's own choice. The measurement there (the next
     # measured speed at or above) must exist for the chosen radius and fit the slack; else
     # another measured radius, or a stop, at that speed.
+    if math.isfinite(window_slack[n - 1]):
+        # The goal as flown: at its leg's final speed.
+        v, slack = float(seg[n - 2]), float(window_slack[n - 1])
+        deviation[n - 1] = _stop_deviation(envelope, v, radius[n - 1])
+        if deviation[n - 1] > slack + 1e-9:
+            raise FlownClearanceError(
+                f"the goal at cell ({p[-1][0]:g}, {p[-1][1]:g}): flown at {v:g} m/s, "
+                f"clearance leaves {slack:.3f} m over the drone radius {radius_m:g} m, but "
+                f"{envelope.firmware_version} strays {deviation[n - 1]:.3f} m stopping there "
+                f"(short by {deviation[n - 1] - slack:.3f} m)",
+                where="the goal", shortfall_m=float(deviation[n - 1] - slack),
+            )  # fmt: skip
     for i in range(1, n - 1):
         if not math.isfinite(window_slack[i]):
             continue
@@ -392,9 +434,9 @@ def plan_flown(
     # Worst case: corners over their window, legs by their own cross-track error.
     worst = math.inf
     at: tuple[float, float] = (float(p[0][0]), float(p[0][1]))
-    for i in range(1, n - 1):
+    for i in range(1, n):
         if not math.isfinite(window_slack[i]):
-            continue  # collinear: its legs count below
+            continue  # collinear (or the goal without a measured stop): its legs count below
         value = window_slack[i] + radius_m - deviation[i]
         if value < worst:
             worst, at = value, (float(p[i][0]), float(p[i][1]))

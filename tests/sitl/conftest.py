@@ -101,13 +101,18 @@ def _home() -> tuple[float, float, float]:
 
 
 @pytest.fixture
-def sitl(firmware, tmp_path):
-    """A freshly started, booted SITL of `firmware` (stopped by PID after the test)."""
+def sitl(firmware, tmp_path, request):
+    """A freshly started, booted SITL of `firmware` (stopped by PID after the test).
+
+    ``@pytest.mark.px4_speed_factor(f)`` slows a PX4 SIH down (flights: bench/sitl_envelope.py
+    says why a slowed SIH measures the firmware at any load)."""
     record_dir = os.environ.get("SITL_TRANSCRIPTS")
     if record_dir:
         Path(record_dir).mkdir(parents=True, exist_ok=True)
     if firmware == "px4":
-        process = start_px4(os.environ[ENV_PX4], tmp_path / "px4", home=_home())
+        marker = request.node.get_closest_marker("px4_speed_factor")
+        process = start_px4(os.environ[ENV_PX4], tmp_path / "px4", home=_home(),
+                            speed_factor=marker.args[0] if marker else None)  # fmt: skip
     else:
         process = start_ardupilot(os.environ[ENV_ARDUPILOT], tmp_path / "ardupilot", home=_home())
     session = SitlSession(process, Path(record_dir) if record_dir else None)

@@ -149,6 +149,7 @@ def start_px4(
     instance: int | None = None,
     params: dict[str, float] | None = None,
     nice: int | None = None,
+    speed_factor: float | None = None,
 ) -> SitlProcess:
     """Start PX4 SITL (SIH) in `workdir`; returns once the process runs (not yet booted).
 
@@ -178,6 +179,8 @@ def start_px4(
         PX4_HOME_ALT=str(home[2]),
         PATH=f"{rc_dir}:{env.get('PATH', '/usr/bin:/bin')}",
     )
+    if speed_factor is not None:
+        env["PX4_SIM_SPEED_FACTOR"] = f"{speed_factor:g}"
     log_path = workdir / "sitl.log"
     rootfs = workdir / "rootfs"
     rootfs.mkdir(exist_ok=True)
