@@ -30,8 +30,8 @@ ArduCopter track is used.
 PX4 SIH flies differently every time (its GPS and IMU noise are drawn from rand() shared by
 threads: flight-to-flight spread ~0.3 m at a corner), so a corner's value is a bound on the
 next flight, not the worst flight so far: per (speed, turn, radius) cell over its flights,
-``mean + t(0.99, df) * s * sqrt(1 + 1/n)`` (the one-sided 99 % prediction bound for one more
-flight under a normal spread), ``s`` pooled over the cells flown at that speed (df = flights -
+``mean + t(0.995, df) * s * sqrt(1 + 1/n)`` (the one-sided 99.5 % prediction bound for one
+more flight under a normal spread; held out, about 1 % of corners came above it), ``s`` pooled over the cells flown at that speed (df = flights -
 cells), and never below the worst flight (``corner_bounds``, ``hold_corner_bounds``; the
 straight-leg cross-track error the same way per speed). ArduCopter's repeat flights differ by
 millimetres, so its bounds are its flights.
@@ -99,8 +99,10 @@ def exclusion(doc: dict) -> str | None:
 
 # The envelope's value for a corner is a bound on the next flight, not the worst flight so
 # far (module doc): mean + t * s * sqrt(1 + 1/n), the one-sided prediction bound at this
-# quantile, s pooled over the cells flown at one speed; never below the worst flight.
-BOUND_QUANTILE = 0.99
+# quantile, s pooled over the cells flown at one speed; never below the worst flight. 0.995,
+# not 0.99: held out (`held_out_check`), 4 of 120 PX4 corners came above their 0.99 bound
+# (the spread has heavier tails than a normal one), 1 of 120 above the 0.995 one.
+BOUND_QUANTILE = 0.995
 BOUND_METRICS = ("outside_m", "inside_m", "max_offset_next_leg_m")
 
 
@@ -149,6 +151,31 @@ def corner_bounds(entries: list[dict]) -> list[dict]:
             row[f"{metric[:-2]}_df"] = df
         out.append(row)
     return out
+
+
+def held_out_check(entries: list[dict]) -> dict:
+    """Each flight's corners against the bounds built from the other flights: how often the
+    worst of the three metrics (what the mission builder uses) came above its bound. A check
+    of the normal model on data it did not see (the quantile's promise is 1 - BOUND_QUANTILE)."""
+    checks = exceeded = 0
+    worst = []
+    for track in sorted({e["track"] for e in entries}):
+        others = {
+            (c["speed_m_s"], c["turn_deg"], c["acceptance_radius_m"]): c
+            for c in corner_bounds([e for e in entries if e["track"] != track])
+        }
+        for e in (e for e in entries if e["track"] == track):
+            cell = others.get((e["speed_m_s"], float(round(e["turn_deg"])), e["acceptance_radius_m"]))
+            if cell is None:
+                continue
+            flown = max(float(e[m]) for m in BOUND_METRICS)
+            bound = max(float(cell[m]) for m in BOUND_METRICS)
+            checks += 1
+            if flown > bound + 1e-9:
+                exceeded += 1
+                worst.append(round(flown - bound, 3))
+    return {"quantile": BOUND_QUANTILE, "corners_checked": checks, "above_bound": exceeded,
+            "largest_excess_m": max(worst, default=0.0)}  # fmt: skip
 
 
 def straight_bounds(straight: list[dict]) -> list[dict]:
@@ -593,6 +620,8 @@ def build(firmware: str = "px4") -> dict:
             "sqrt(1 + 1/n) with s pooled over the cells of that speed (never below the worst "
             "flight); *_mean_m, *_max_m, *_pooled_sd_m, *_df the statistics; the envelope "
             "look-up uses the bounds",
+            "held_out_check": "each flight's corners against the bounds of the other flights: "
+            "how many came above (the worst of the three metrics)",
             "px4_sim_speed_factor": f"PX4 flights slowed to <= {SLOWED_FACTOR:g} simulated "
             "seconds per wall second measure the firmware at any load",
             "measures_firmware": "wall_door / family flights: flown at a load that measures "
@@ -607,6 +636,7 @@ def build(firmware: str = "px4") -> dict:
         "corner_bounds": corner_bounds(entries),
         "hold_corner_bounds": corner_bounds(holds),
         "bound_quantile": BOUND_QUANTILE,
+        "held_out_check": {"corners": held_out_check(entries), "hold_corners": held_out_check(holds)},
         "acceptance_radius_floor": acceptance_floor(entries, small),
         "small_acceptance_radius": small,
         "wall_door": doors,

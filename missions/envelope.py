@@ -19,7 +19,7 @@ acceptance radius the vehicle met at every measured corner without circling.
 
 Where a corner was flown several times (PX4 SIH flies differently every time) the file's
 ``corner_bounds`` / ``hold_corner_bounds`` hold a bound on the next flight per combination (the
-99 % one-sided prediction bound, never below the worst flight: bench/sitl_envelope.py), and the
+99.5 % one-sided prediction bound, never below the worst flight: bench/sitl_envelope.py), and the
 look-up uses those; the straight-flight error is bounded the same way.
 
 `TrackingEnvelope.corner` answers for any corner inside the measured ranges with the worst of

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -58,9 +59,9 @@ def test_envelope_covers_every_recorded_turn_track(committed):
     assert envelope.firmware_version == committed["firmware_version"]
     assert envelope.params["MPC_ACC_HOR"] == committed["holds_for_params"]["MPC_ACC_HOR"]
     docs = [json.loads(p.read_text()) for p in sorted(TRACKS.glob("px4_turns_*.json"))]
-    # Only flights that measure the firmware (README: load below the limit) make the envelope.
-    docs = [d for d in docs if d.get("load_avg_1m_max") is not None
-            and d["load_avg_1m_max"] < committed["load_limit_1m"]]  # fmt: skip
+    # Only flights that measure the firmware (README: slowed down, or load below the limit)
+    # make the envelope.
+    docs = [d for d in docs if _measures_firmware(d, committed)]
     # A (speed, radius) pair with a corner PX4 missed (and came back to) is not used.
     missed = {(e["speed_m_s"], e["acceptance_radius_m"]) for e in committed["corners"]
               if e["missed"]}  # fmt: skip
@@ -79,6 +80,15 @@ def test_envelope_covers_every_recorded_turn_track(committed):
                 turn_deg=turn,
                 acceptance_radius_m=doc["acceptance_radius_m"],
             )
+
+
+def _measures_firmware(doc: dict, committed: dict) -> bool:
+    """README "Tracking envelope on PX4 SITL": flown slowed down (PX4_SIM_SPEED_FACTOR <= 0.5)
+    at any load, or at full speed below the load limit."""
+    if doc.get("px4_sim_speed_factor", 1.0) <= 0.5:
+        return True
+    load = doc.get("load_avg_1m_max")
+    return load is not None and load < committed["load_limit_1m"]
 
 
 def _corner_geometry(doc: dict, turn_deg: float):
@@ -122,7 +132,7 @@ def test_corner_deviations_match_shapely_on_the_recorded_tracks(committed):
     assert checked == 4 * len(used)
 
 
-def test_lookup_is_the_measurement_on_the_grid_and_never_below_it_between(committed):
+def test_lookup_is_the_bound_on_the_grid_and_never_below_a_flight(committed):
     envelope = load_envelope("px4")
     missed = {(e["speed_m_s"], e["acceptance_radius_m"]) for e in committed["corners"]
               if e["missed"]}  # fmt: skip
@@ -134,14 +144,14 @@ def test_lookup_is_the_measurement_on_the_grid_and_never_below_it_between(commit
             turn_deg=entry["turn_deg"],
             acceptance_radius_m=entry["acceptance_radius_m"],
         )
-        same = [e for e in committed["corners"]
-                if (e["speed_m_s"], round(e["turn_deg"]), e["acceptance_radius_m"])
-                == (entry["speed_m_s"], round(entry["turn_deg"]), entry["acceptance_radius_m"])]
-        # The worst of the flights of this corner (repeated flights keep the worst).
-        worst = max(same, key=lambda e: max(e["outside_m"], e["inside_m"],
-                                            e["max_offset_next_leg_m"]))  # fmt: skip
-        assert got.outside_m == worst["outside_m"]
-        assert got.inside_m == worst["inside_m"]
+        cell = next(c for c in committed["corner_bounds"]
+                    if (c["speed_m_s"], c["turn_deg"], c["acceptance_radius_m"])
+                    == (entry["speed_m_s"], round(entry["turn_deg"]), entry["acceptance_radius_m"]))
+        # The cell's bound on the next flight, which no recorded flight of it exceeds.
+        assert got.outside_m == cell["outside_m"] >= entry["outside_m"]
+        assert got.inside_m == cell["inside_m"] >= entry["inside_m"]
+        assert got.max_offset_next_leg_m == cell["max_offset_next_leg_m"]
+        assert cell["max_offset_next_leg_m"] >= entry["max_offset_next_leg_m"]
     # Between two measured speeds, turns and radii: answered by the next speed and turn at or
     # above and both radii around it (here the fastest speed, 90 degrees, the widest radii).
     slow, fast = envelope.speeds_m_s[-2:]
@@ -221,24 +231,59 @@ def test_hold_corners_are_looked_up_apart_from_flying_through(committed):
         assert envelope.hold_speeds_m_s
 
 
-def test_only_flights_below_the_load_limit_measure_the_firmware(committed):
-    # README "Tracking envelope on PX4 SITL": a SIH flight at a 1-minute load average of 2.5
-    # or more (or an unrecorded one) is kept in tests/data/tracks, listed with its reason, and
-    # used for no corner, stop or straight leg.
+def test_only_slowed_or_low_load_flights_measure_the_firmware(committed):
+    # README "Tracking envelope on PX4 SITL": a SIH flight at full speed at a 1-minute load
+    # average of 2.5 or more (or an unrecorded one) is kept in tests/data/tracks, listed with
+    # its reason, and used for no corner, stop or straight leg; one slowed to half speed counts
+    # at any load.
     assert committed["load_limit_1m"] == 2.5
     excluded = {e["track"] for e in committed["excluded_tracks"]}
+    slowed = 0
     for path in sorted(TRACKS.glob("px4_*.json")):
-        doc = json.loads(path.read_text())
-        load = doc.get("load_avg_1m_max")
         if not path.name.startswith(("px4_turns_", "px4_hold_")):
             continue
-        assert (path.name in excluded) == (load is None or load >= 2.5), path.name
+        doc = json.loads(path.read_text())
+        assert (path.name in excluded) == (not _measures_firmware(doc, committed)), path.name
+        slowed += doc.get("px4_sim_speed_factor", 1.0) <= 0.5
+    assert slowed >= 40  # this round's campaign: fresh PX4 per flight, half speed
     used = {e["track"] for key in ("corners", "hold_corners", "straight_legs")
             for e in committed[key]}  # fmt: skip
     assert used and not used & excluded
-    assert all(e["load_avg_1m_max"] < 2.5 for e in committed["corners"] + committed["hold_corners"])
     # The excluded tracks are still there, to be looked at.
     assert all((TRACKS / name).is_file() for name in excluded)
+
+
+def test_bounds_are_prediction_bounds_over_the_flights_of_each_cell(committed):
+    """Recomputed here from the per-flight rows with scipy: per cell mean + t(q, df) * s *
+    sqrt(1 + 1/n), s pooled over the cells of one speed, never below the worst flight; and
+    held out, at most 1 % of corners came above their bound (the quantile's promise)."""
+    from scipy import stats
+
+    q = committed["bound_quantile"]
+    assert q == 0.995
+    rows = committed["corners"]
+    cells: dict = {}
+    for e in rows:
+        cells.setdefault((e["speed_m_s"], round(e["turn_deg"]), e["acceptance_radius_m"]), []).append(e)
+    for metric in ("outside_m", "inside_m", "max_offset_next_leg_m"):
+        for speed in {k[0] for k in cells}:
+            groups = [np.array([e[metric] for e in v]) for k, v in cells.items() if k[0] == speed]
+            df = sum(len(g) - 1 for g in groups)
+            sd = math.sqrt(sum(((g - g.mean()) ** 2).sum() for g in groups) / df)
+            t = stats.t.ppf(q, df)
+            for key, flights in cells.items():
+                if key[0] != speed:
+                    continue
+                values = [e[metric] for e in flights]
+                expect = max(max(values), np.mean(values) + t * sd * math.sqrt(1 + 1 / len(values)))
+                cell = next(c for c in committed["corner_bounds"]
+                            if (c["speed_m_s"], c["turn_deg"], c["acceptance_radius_m"]) == key)
+                assert cell["flights"] == len(values)
+                assert cell[metric] == pytest.approx(expect, abs=1.5e-3), (key, metric)
+    held = committed["held_out_check"]
+    for part in ("corners", "hold_corners"):
+        assert held[part]["corners_checked"] >= 90
+        assert held[part]["above_bound"] <= 0.01 * held[part]["corners_checked"]
 
 
 def test_the_acceptance_radius_floor_excludes_every_radius_that_was_missed(committed):

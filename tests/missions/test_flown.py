@@ -89,17 +89,24 @@ def straight_dev(speed: float) -> float:
 
 
 def corner_dev(speed: float, turn: float, radius: float, hold: bool) -> float:
-    rows = _rows("hold_corners" if hold else "corners")
+    # The file's bounds on the next flight per measured combination (bench/sitl_envelope.py).
+    rows = _rows("hold_corner_bounds" if hold else "corner_bounds")
     s = min(e["speed_m_s"] for e in rows if e["speed_m_s"] >= speed - 1e-9)
     t = min(round(e["turn_deg"]) for e in rows if round(e["turn_deg"]) >= turn - 1e-9)
     cell = [
-        max(e["outside_m"], e["inside_m"], e["max_offset_next_leg_m"])
-        for e in rows
+        e for e in rows
         if e["speed_m_s"] == s and round(e["turn_deg"]) == t
         and abs(e["acceptance_radius_m"] - radius) < 1e-9
     ]  # fmt: skip
     assert cell, (speed, turn, radius, hold)
-    return max(cell)
+    assert not any(e["missed"] for e in cell), ("a missed combination was chosen", cell)
+    return max(max(e["outside_m"], e["inside_m"], e["max_offset_next_leg_m"]) for e in cell)
+
+
+def stop_dev(speed: float, radius: float) -> float:
+    """A stop at the goal: the worst stop measured at that speed and radius, any turn."""
+    turns = {round(e["turn_deg"]) for e in _rows("hold_corner_bounds")}
+    return max(corner_dev(speed, t, radius, True) for t in turns)
 
 
 def settings(**kw) -> FlightSettings:
@@ -142,7 +149,12 @@ def oracle_worst(flown, squares, outside, radius: float) -> float:
         dev = corner_dev(v, turns[i], flown.acceptance_radius_m[i], bool(flown.hold[i]))
         assert slack[near].min() >= dev - 1e-6, f"corner {i}: {slack[near].min():.3f} < {dev}"
         worst = min(worst, slack[near].min() + radius - dev)
-    return worst
+    # The goal: the vehicle brakes to a stop there and lands.
+    g = len(p) - 1
+    near = [j for j in range(len(legs)) if max(cum[j] - cum[g], cum[g] - cum[j + 1], 0.0) <= 10.0]
+    dev = stop_dev(speed[-1], flown.acceptance_radius_m[g])
+    assert slack[near].min() >= dev - 1e-6, f"goal: {slack[near].min():.3f} < {dev}"
+    return min(worst, slack[near].min() + radius - dev)
 
 
 @pytest.mark.parametrize("family, cells", CASES)
