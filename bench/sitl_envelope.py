@@ -31,10 +31,10 @@ PX4 SIH flies differently every time (its GPS and IMU noise are drawn from rand(
 threads: flight-to-flight spread ~0.3 m at a corner), so a corner's value is a bound on the
 next flight, not the worst flight so far: per (speed, turn, radius) cell over its flights,
 ``mean + t(0.995, df) * s * sqrt(1 + 1/n)`` (the one-sided 99.5 % prediction bound for one
-more flight under a normal spread; held out, about 1 % of corners came above it), ``s`` pooled over the cells flown at that speed (df = flights -
-cells), and never below the worst flight (``corner_bounds``, ``hold_corner_bounds``; the
-straight-leg cross-track error the same way per speed). ArduCopter's repeat flights differ by
-millimetres, so its bounds are its flights.
+more flight under a normal spread; held out, about 1 % of corners came above it), ``s`` pooled
+over the cells flown at that speed (df = flights - cells), and never below the worst flight
+(``corner_bounds``, ``hold_corner_bounds``; the straight-leg cross-track error the same way
+per speed). ArduCopter's repeat flights differ by millimetres, so its bounds are its flights.
 
 Each corner is measured in a window from half-way along its incoming leg to half-way along its
 outgoing leg (legs are 12 m, or 4 s of flight when longer). Usage::
@@ -165,7 +165,8 @@ def held_out_check(entries: list[dict]) -> dict:
             for c in corner_bounds([e for e in entries if e["track"] != track])
         }
         for e in (e for e in entries if e["track"] == track):
-            cell = others.get((e["speed_m_s"], float(round(e["turn_deg"])), e["acceptance_radius_m"]))
+            key = (e["speed_m_s"], float(round(e["turn_deg"])), e["acceptance_radius_m"])
+            cell = others.get(key)
             if cell is None:
                 continue
             flown = max(float(e[m]) for m in BOUND_METRICS)
@@ -636,7 +637,9 @@ def build(firmware: str = "px4") -> dict:
         "corner_bounds": corner_bounds(entries),
         "hold_corner_bounds": corner_bounds(holds),
         "bound_quantile": BOUND_QUANTILE,
-        "held_out_check": {"corners": held_out_check(entries), "hold_corners": held_out_check(holds)},
+        "held_out_check": {
+            "corners": held_out_check(entries), "hold_corners": held_out_check(holds)
+        },
         "acceptance_radius_floor": acceptance_floor(entries, small),
         "small_acceptance_radius": small,
         "wall_door": doors,

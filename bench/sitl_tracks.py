@@ -712,8 +712,8 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--instance", type=int, help="SITL instance (PX4 default: 200..249)")
     parser.add_argument("--px4-speed-factor", type=float,
-                        help="PX4_SIM_SPEED_FACTOR (SIH's simulated seconds per wall second)")
-    parser.add_argument("--out", type=Path, help="write the tracks here (default tests/data/tracks)")
+                        help="PX4_SIM_SPEED_FACTOR: SIH's simulated seconds per wall second")
+    parser.add_argument("--out", type=Path, help="tracks go here (default tests/data/tracks)")
     args = parser.parse_args(argv)
     global PX4_SPEED_FACTOR, TRACKS
     PX4_SPEED_FACTOR = args.px4_speed_factor

@@ -29,7 +29,7 @@ from missions._clearance import corner_slack_m
 from missions.envelope import envelope_path, load_envelope
 from missions.errors import MissionValueError
 from missions.firmware import profile_of
-from missions.flown import FlownPlan, plan_flown, split_tight_segments
+from missions.flown import FlownPlan, goal_window_m, plan_flown, route_tail, split_tight_segments
 from missions.geofence import build_geofence
 from missions.georef import GeoReference
 from missions.mission import FIRMWARES, HomePosition, Mission
@@ -447,11 +447,22 @@ def _flown_plan(polyline, joins, inflated, drone, settings, fence_box) -> FlownP
     stops = np.zeros(len(polyline), dtype=bool)
     if settings.hold_s > 0:
         stops[list(joins)] = True
+    # Where the vehicle brakes to the goal: the route's last window only (a segment's own
+    # minimum may lie far from the goal, at a door it left long before).
+    tail = route_tail(polyline, goal_window_m(settings.cruise_speed_m_s) / res)
+    goal_slack = min(segment_clearance_m(inflated, a, b) for a, b in tail) - drone.radius_m
+    if fence_box is not None:
+        width, height = fence_box
+        ends = np.array([p for seg in tail for p in seg])
+        ex, ey = ends[:, 0], ends[:, 1]
+        edge = np.minimum(np.minimum(ex + 0.5, width - 0.5 - ex),
+                          np.minimum(ey + 0.5, height - 0.5 - ey)) * res  # fmt: skip
+        goal_slack = min(goal_slack, float(edge.min()))
     return plan_flown(
         polyline, clear, resolution_m=res, radius_m=drone.radius_m,
         cruise_speed_m_s=settings.cruise_speed_m_s, envelope=envelope,
         single_radius=not profile_of(settings.firmware).item_acceptance_radius, stops=stops,
-        segment_fence_m=fence_m,
+        segment_fence_m=fence_m, goal_window_slack_m=goal_slack,
     )  # fmt: skip
 
 

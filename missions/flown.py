@@ -38,7 +38,9 @@ from missions.errors import MissionValueError
 __all__ = [
     "FlownClearanceError",
     "FlownPlan",
+    "goal_window_m",
     "plan_flown",
+    "route_tail",
     "split_tight_segments",
     "turn_angles_deg",
 ]
@@ -161,6 +163,28 @@ def _deviation(envelope: TrackingEnvelope, speed: float, turn: float, radius: fl
         return math.inf
 
 
+def goal_window_m(cruise_speed_m_s: float) -> float:
+    """How much of the route before the goal the vehicle's stop there is measured over (the
+    corners' window: half a measured leg)."""
+    return max(6.0, 2.0 * cruise_speed_m_s)
+
+
+def route_tail(points_xy: np.ndarray, length_cells: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The segments (a, b) of the polyline's last `length_cells` (the first one clipped)."""
+    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    out = []
+    left = length_cells
+    for j in range(len(p) - 1, 0, -1):
+        a, b = p[j - 1], p[j]
+        length = float(np.hypot(*(b - a)))
+        if length >= left:
+            out.append((b + (a - b) * (left / length if length > 0 else 0.0), b))
+            break
+        out.append((a, b))
+        left -= length
+    return out
+
+
 def _stop_deviation(envelope: TrackingEnvelope, speed: float, radius: float) -> float:
     """The worst deviation of a stop at a waypoint flown at `speed` (any measured turn): how
     far the vehicle strays braking to the goal and holding there. Infinite where no stop was
@@ -192,6 +216,7 @@ def plan_flown(
     single_radius: bool = False,
     stops: np.ndarray | None = None,
     segment_fence_m: np.ndarray | None = None,
+    goal_window_slack_m: float | None = None,
 ) -> FlownPlan:
     """Choose speeds, radii and stops for the polyline `points_xy` (cells).
 
@@ -206,6 +231,9 @@ def plan_flown(
     segment_fence_m : ndarray (N-1,), optional
         Distance of each segment from an inclusion fence (the centre must stay inside it):
         a limit on the slack like ``clearance - r``.
+    goal_window_slack_m : float, optional
+        ``clearance - r`` (and the fence limit) of the route's last `window` metres only, where
+        the vehicle brakes to the goal; default: the whole segments that reach into it.
 
     Raises
     ------
@@ -336,8 +364,11 @@ def plan_flown(
             if envelope._hold:
                 # The goal: the vehicle brakes to a stop over it and lands there (measured as
                 # a stop at a corner, `hold_corners`): the fastest arrival whose stop fits.
-                window = max(6.0, 2.0 * cruise_speed_m_s)
-                slack = float(slack_seg[_window_segments(lengths, n - 1, window)].min())
+                window = goal_window_m(cruise_speed_m_s)
+                if goal_window_slack_m is not None:
+                    slack = float(goal_window_slack_m)
+                else:
+                    slack = float(slack_seg[_window_segments(lengths, n - 1, window)].min())
                 window_slack[n - 1] = slack
                 fits = [(s, _stop_deviation(envelope, s, radius[n - 1]))
                         for s in sorted(speeds, reverse=True)]  # fmt: skip

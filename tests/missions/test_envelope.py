@@ -264,7 +264,8 @@ def test_bounds_are_prediction_bounds_over_the_flights_of_each_cell(committed):
     rows = committed["corners"]
     cells: dict = {}
     for e in rows:
-        cells.setdefault((e["speed_m_s"], round(e["turn_deg"]), e["acceptance_radius_m"]), []).append(e)
+        key = (e["speed_m_s"], round(e["turn_deg"]), e["acceptance_radius_m"])
+        cells.setdefault(key, []).append(e)
     for metric in ("outside_m", "inside_m", "max_offset_next_leg_m"):
         for speed in {k[0] for k in cells}:
             groups = [np.array([e[metric] for e in v]) for k, v in cells.items() if k[0] == speed]

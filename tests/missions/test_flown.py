@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely.ops
 from shapely.geometry import LineString, box
 from shapely.ops import unary_union
 
@@ -150,11 +151,13 @@ def oracle_worst(flown, squares, outside, radius: float) -> float:
         assert slack[near].min() >= dev - 1e-6, f"corner {i}: {slack[near].min():.3f} < {dev}"
         worst = min(worst, slack[near].min() + radius - dev)
     # The goal: the vehicle brakes to a stop there and lands.
-    g = len(p) - 1
-    near = [j for j in range(len(legs)) if max(cum[j] - cum[g], cum[g] - cum[j + 1], 0.0) <= 10.0]
-    dev = stop_dev(speed[-1], flown.acceptance_radius_m[g])
-    assert slack[near].min() >= dev - 1e-6, f"goal: {slack[near].min():.3f} < {dev}"
-    return min(worst, slack[near].min() + radius - dev)
+    # Over the route's last 10 m (the window at 5 m/s), cut out with shapely.
+    route = LineString(p)
+    tail = shapely.ops.substring(route, max(route.length - 10.0 / RES, 0.0), route.length)
+    tail_slack = min(tail.distance(squares) * RES - radius, tail.distance(outside) * RES)
+    dev = stop_dev(speed[-1], flown.acceptance_radius_m[len(p) - 1])
+    assert tail_slack >= dev - 1e-6, f"goal: {tail_slack:.3f} < {dev}"
+    return min(worst, tail_slack + radius - dev)
 
 
 @pytest.mark.parametrize("family, cells", CASES)
@@ -197,17 +200,30 @@ def test_door_and_bend_family_keeps_r_under_the_envelope_or_is_refused(family, c
     assert len(outcomes) == len(RADII)
 
 
-def test_a_long_straight_through_a_door_slows_for_the_door_only():
-    # From the envelope file: the most precise speed on a straight leg, and a cruise speed
-    # whose cross-track error is larger. The drone's radius leaves just that precision in the
-    # door (the route at x = 81 passes 2.5 cells, 1.25 m, from the door post).
-    rows = {e["speed_m_s"]: e["cross_track_m"] for e in ENVELOPE["straight_cross_track_m"]}
-    precise = min(rows, key=rows.get)
-    cruise = max(v for v in rows if rows[v] > rows[precise] + 0.02)
+def test_a_long_straight_through_a_door_slows_for_the_door_only(monkeypatch):
+    # The builder's policy on an envelope where slower is more precise on a straight leg
+    # (ArduCopter-like; PX4 SIH's measured straight-leg bound is not monotonic in speed: 0.76 m
+    # at 1 m/s, 0.56 m at 2 m/s): the committed PX4 corners, straight legs 0.25 m at 1 m/s and
+    # 0.5 m at 2 m/s. The drone's radius leaves just the 1 m/s precision in the door (the route
+    # at x = 81 passes 2.5 cells, 1.25 m, from the door post).
+    import missions.builder
+    from missions.envelope import TrackingEnvelope
+
+    rows = {1.0: 0.25, 2.0: 0.5}
+    envelope = TrackingEnvelope.from_dict({
+        **ENVELOPE,
+        "straight_cross_track_m": [{"speed_m_s": v, "cross_track_m": d} for v, d in rows.items()],
+    })  # fmt: skip
+    monkeypatch.setattr(missions.builder, "load_envelope", lambda firmware: envelope)
+
+    def straight_dev(speed):
+        return rows[min(v for v in rows if v >= speed - 1e-9)]
+
+    precise, cruise = 1.0, 2.0
     # (0.03 m below that: from about 1.02 m the planner's route jogs one cell at the door.)
     radius = round(1.25 - rows[precise] - 0.03, 3)
     grid = open_room()
-    _, (mission, flown) = build(grid, (81, 2), (81, 197), radius, speed=cruise)
+    _, (mission, flown) = build(grid, (81, 2), (81, 170), radius, speed=cruise)
     speeds = flown.segment_speed_m_s
     # Approach and exit waypoints on the straight line, slow between them, fast outside.
     assert len(flown.points_xy) == 4
@@ -293,12 +309,15 @@ def test_a_turn_sharper_than_any_flown_through_is_a_stop_not_a_refusal():
                    cruise_speed_m_s=1.0, envelope=_envelope_with((30.0, 135.0), (30.0, 135.0)))
 
 
-def test_the_three_goal_warehouse_is_refused_at_its_first_goal_reversal(capsys, tmp_path):
-    # README: its route turns back at each goal (a stop), and no stop of PX4 is measured below
-    # the load limit; the default demo scenario (one goal) is what passes.
+def test_the_three_goal_warehouse_is_refused_with_exit_3_and_one_line(capsys, tmp_path):
+    # README: PX4's measured deviations do not fit its aisles; the default demo scenario (the
+    # same map at 1 m cells, a 1 m margin) is what passes.
     from missionctl.cli import main
 
     code = main(["plan", "warehouse", "--no-figure", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 3
-    assert "(45, 13)" in err and "174 degrees" in err
+    # Refused before its reversals: its 2 m aisles leave 0.495 m where PX4 strays 0.557 m
+    # from a straight leg (the 99.5 % bound at 2 m/s).
+    assert err.startswith("error: leg 1 from cell (4, 20)") and "short by" in err
+    assert len(err.strip().splitlines()) == 1
