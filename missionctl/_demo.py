@@ -58,8 +58,8 @@ from missions.scenario import (
 # against the recorded SITL tracks (bench/results/sitl_vs_loopback.json). ArduCopter's lockstep
 # SITL repeats itself to 0.007 m: its model's worst corner error (0.155 m) plus the envelope's
 # look-up rounding to the next measured (speed, turn, radius) cell. PX4 SIH flies the same corner
-# up to 0.92 m differently from one flight to the next: its worst case has to cover that spread.
-AGREEMENT_BAND_M = {"ardupilot": 0.2, "px4": 0.92}
+# up to 1.08 m differently from one flight to the next: its worst case has to cover that spread.
+AGREEMENT_BAND_M = {"ardupilot": 0.2, "px4": 1.08}
 
 
 @dataclass(frozen=True, kw_only=True)

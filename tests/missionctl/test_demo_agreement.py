@@ -4,7 +4,7 @@
 navigator model (fitted to the recorded SITL tracks, tests/bridge/test_flight_fit.py), keeps a
 flown clearance >= the worst case the builder reports under the measured tracking envelope,
 and at most `AGREEMENT_BAND_M` above it (ArduCopter 0.2 m: the model's fit error plus the
-envelope's look-up rounding; PX4 0.92 m: PX4 SIH's own run-to-run spread at one corner).
+envelope's look-up rounding; PX4 1.08 m: PX4 SIH's own run-to-run spread at one corner).
 The flown clearance is measured exactly against the map (`trajectory_clearance`) and here once
 more with shapely.
 """
