@@ -45,8 +45,10 @@ def test_a_scenario_without_an_origin_is_refused_for_plan_and_upload(capsys, map
 
 
 def test_origin_flag_places_the_map(capsys, map_file, tmp_path):
+    # (--flight-envelope none: the 4 m room leaves less than PX4's measured tracking error)
     code, _, err = run(capsys, "plan", "--map", str(map_file), *FLAGS, "--origin",
-                       "-33.45,-70.66", "--out", str(tmp_path / "o"), "--no-figure")
+                       "-33.45,-70.66", "--out", str(tmp_path / "o"), "--no-figure",
+                       "--flight-envelope", "none")
     assert code == 0, err
     assert (tmp_path / "o" / "room.plan").is_file()
 
