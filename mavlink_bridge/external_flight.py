@@ -52,6 +52,8 @@ class ExternalFlight:
         the item before it was reached, and the vehicle disarmed after flying).
     seconds : float
         Wall time from arming to the end.
+    took_off : bool
+        False: still on the ground `takeoff_timeout_s` after arming (the flight was given up).
     statustext : tuple of str
         The vehicle's STATUSTEXT messages during the flight.
     """
@@ -61,6 +63,7 @@ class ExternalFlight:
     finished: bool
     seconds: float
     statustext: tuple[str, ...] = ()
+    took_off: bool = True
 
 
 class FlightWatch:
@@ -231,6 +234,7 @@ def fly_uploaded_mission(
     params: Mapping[str, float] | None = None,
     ready_timeout_s: float = 120.0,
     flight_timeout_s: float = 600.0,
+    takeoff_timeout_s: float = 90.0,
     clock: Callable[[], float] = time.monotonic,
     on_message: Callable[[object], None] | None = None,
 ) -> ExternalFlight:
@@ -250,6 +254,11 @@ def fly_uploaded_mission(
         How long arming may be refused while the vehicle gets ready (GPS, EKF).
     flight_timeout_s : float
         From arming to the end of the mission.
+    takeoff_timeout_s : float
+        From arming to half the takeoff altitude: a vehicle still on the ground then has not
+        taken off (seen on PX4 1.15 SIH: a fresh boot now and then arms, starts the mission,
+        reports "Takeoff detected" and stays on the ground); the result says so
+        (``took_off`` False, not finished) instead of waiting out `flight_timeout_s`.
     on_message : callable, optional
         Called with every message received during the flight (e.g. to keep the vehicle's own
         ``time_boot_ms`` of each position report, as bench/sitl_tracks.py does).
@@ -294,8 +303,18 @@ def fly_uploaded_mission(
         flight.command_until_accepted(mavlink.MAV_CMD_MISSION_START, 0, 0, limit_s=10.0)
     finished = False
     deadline = started + flight_timeout_s
+    climbed = False
     while clock() < deadline:
         flight.pump(0.2)
+        climbed = climbed or flight.relative_alt_m >= 0.5 * _takeoff_alt_m(mission)
+        if not climbed and clock() - started > takeoff_timeout_s:
+            return ExternalFlight(
+                trajectory=_trajectory(flight.samples), reached=tuple(flight.reached),
+                finished=False, seconds=clock() - started,
+                statustext=(*flight.texts, f"did not climb to half the takeoff altitude within "
+                            f"{takeoff_timeout_s:g} s of arming"),
+                took_off=False,
+            )  # fmt: skip
         if flight.mission_finished(mission):
             finished = True
             break

@@ -39,8 +39,9 @@ BOOT_TIMEOUT_S = 90.0
 class SitlSession:
     """A booted SITL plus helpers to open (recorded) links to it."""
 
-    def __init__(self, process: SitlProcess, record_dir: Path | None) -> None:
+    def __init__(self, process: SitlProcess, record_dir: Path | None, start=None) -> None:
         self.process = process
+        self._start = start
         self.firmware = process.firmware
         self.record_dir = record_dir
         self.version: str | None = None
@@ -71,6 +72,16 @@ class SitlSession:
         recorder = Recorder(link)
         self._recorders.append((session, recorder, header))
         return recorder
+
+    def restart(self) -> None:
+        """A fresh SITL in place of this one (same launch), links closed."""
+        for link in self._links:
+            with contextlib.suppress(Exception):
+                link.close()
+        self._links.clear()
+        self.process.stop()
+        self.process = self._start()
+        wait_port(self.process)
 
     def close(self) -> None:
         for session, recorder, header in self._recorders:
@@ -109,13 +120,21 @@ def sitl(firmware, tmp_path, request):
     record_dir = os.environ.get("SITL_TRANSCRIPTS")
     if record_dir:
         Path(record_dir).mkdir(parents=True, exist_ok=True)
+    runs = iter(range(1, 100))
     if firmware == "px4":
         marker = request.node.get_closest_marker("px4_speed_factor")
-        process = start_px4(os.environ[ENV_PX4], tmp_path / "px4", home=_home(),
-                            speed_factor=marker.args[0] if marker else None)  # fmt: skip
+
+        def start():
+            return start_px4(os.environ[ENV_PX4], tmp_path / f"px4_{next(runs)}", home=_home(),
+                             speed_factor=marker.args[0] if marker else None)  # fmt: skip
     else:
-        process = start_ardupilot(os.environ[ENV_ARDUPILOT], tmp_path / "ardupilot", home=_home())
-    session = SitlSession(process, Path(record_dir) if record_dir else None)
+
+        def start():
+            return start_ardupilot(os.environ[ENV_ARDUPILOT], tmp_path / f"ardupilot_{next(runs)}",
+                                   home=_home())  # fmt: skip
+
+    process = start()
+    session = SitlSession(process, Path(record_dir) if record_dir else None, start)
     try:
         wait_port(process)
         yield session

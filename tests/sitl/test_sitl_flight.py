@@ -45,6 +45,20 @@ def _built(scenario):
 # Slowed like the flights the PX4 envelope is measured from (a loaded machine's threads run late
 # against a full-speed SIH); ArduCopter's SITL is lockstep and ignores it.
 @pytest.mark.px4_speed_factor(0.5)
+def _params(sitl, sent) -> dict:
+    params = {}
+    if sitl.firmware == "ardupilot":
+        # What the plan's notes tell an ArduCopter operator: WPNAV_RADIUS = the smallest
+        # corner slack (ArduCopter ignores per-waypoint radii), in cm.
+        radii = [i.param2 for i in sent.items if i.command == Command.NAV_WAYPOINT and i.seq > 0]
+        params["WPNAV_RADIUS"] = max(5.0, round(min(r for r in radii if r > 0) * 100))
+    return params
+
+
+def _fly(sitl, link, sent, plan):
+    return fly_uploaded_mission(link, sent, firmware=sitl.firmware, params=_params(sitl, sent))
+
+
 def test_flying_the_planned_mission_keeps_the_drone_radius(sitl):
     if sitl.firmware == "px4":
         # Its start cell is the SITL's home (tests/sitl/conftest.py).
@@ -58,13 +72,18 @@ def test_flying_the_planned_mission_keeps_the_drone_radius(sitl):
     result = client.upload(plan)
     assert result.verified
     sent = plan.for_upload(sitl.firmware)
-    params = {}
-    if sitl.firmware == "ardupilot":
-        # What the plan's notes tell an ArduCopter operator: WPNAV_RADIUS = the smallest
-        # corner slack (ArduCopter ignores per-waypoint radii), in cm.
-        radii = [i.param2 for i in sent.items if i.command == Command.NAV_WAYPOINT and i.seq > 0]
-        params["WPNAV_RADIUS"] = max(5.0, round(min(r for r in radii if r > 0) * 100))
-    flight = fly_uploaded_mission(link, sent, firmware=sitl.firmware, params=params)
+    flight = _fly(sitl, link, sent, plan)
+    if not flight.took_off and sitl.firmware == "px4":
+        # PX4 1.15 SIH: a fresh boot now and then arms, starts the mission, reports "Takeoff
+        # detected" and stays on the ground (7 of 49 starts of bench/sitl_tracks.py this
+        # round, at full and half speed). Not what this test measures: one fresh SITL more,
+        # said in the output.
+        print(f"\n{sitl.firmware}: did not take off ({flight.statustext[-1]}); a fresh SITL")
+        sitl.restart()
+        link = sitl.link()
+        assert MissionClient(link).upload(plan).verified
+        flight = _fly(sitl, link, sent, plan)
+    assert flight.took_off, flight.statustext[-10:]
     assert flight.finished, (flight.reached, flight.statustext[-10:])
     assert len(flight.trajectory) > 100
     flown = trajectory_clearance(flight.trajectory, grid, georef, edge=scenario.edge)
@@ -73,7 +92,7 @@ def test_flying_the_planned_mission_keeps_the_drone_radius(sitl):
         f"{flight.seconds:.0f} s, {flown.samples} samples, min flown clearance "
         f"{flown.min_clearance_m:.3f} m at cell {flown.at_xy[0]:.1f},{flown.at_xy[1]:.1f} "
         f"(r = {scenario.drone.radius_m} m, {scenario.name}, worst case under the envelope "
-        f"{worst}); params {params}"
+        f"{worst}); params {_params(sitl, sent)}"
     )
     assert not flown.outside_map
     assert flown.min_clearance_m >= scenario.drone.radius_m
