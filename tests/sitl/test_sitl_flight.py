@@ -42,9 +42,6 @@ def _built(scenario):
     return result.mission, result.flown.worst_clearance_m
 
 
-# Slowed like the flights the PX4 envelope is measured from (a loaded machine's threads run late
-# against a full-speed SIH); ArduCopter's SITL is lockstep and ignores it.
-@pytest.mark.px4_speed_factor(0.5)
 def _params(sitl, sent) -> dict:
     params = {}
     if sitl.firmware == "ardupilot":
@@ -59,6 +56,9 @@ def _fly(sitl, link, sent, plan):
     return fly_uploaded_mission(link, sent, firmware=sitl.firmware, params=_params(sitl, sent))
 
 
+# Slowed like the flights the PX4 envelope is measured from (a loaded machine's threads run late
+# against a full-speed SIH); ArduCopter's SITL is lockstep and ignores it.
+@pytest.mark.px4_speed_factor(0.5)
 def test_flying_the_planned_mission_keeps_the_drone_radius(sitl):
     if sitl.firmware == "px4":
         # Its start cell is the SITL's home (tests/sitl/conftest.py).
