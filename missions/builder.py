@@ -29,7 +29,14 @@ from missions._clearance import corner_slack_m
 from missions.envelope import envelope_path, load_envelope
 from missions.errors import MissionValueError
 from missions.firmware import profile_of
-from missions.flown import FlownPlan, goal_window_m, plan_flown, route_tail, split_tight_segments
+from missions.flown import (
+    FlownPlan,
+    goal_window_m,
+    plan_flown,
+    route_tail,
+    split_tight_segments,
+    steady_corner_splits,
+)
 from missions.geofence import build_geofence
 from missions.georef import GeoReference
 from missions.mission import FIRMWARES, HomePosition, Mission
@@ -288,6 +295,19 @@ def build_mission_flown(
     notes: list[str] = []
 
     flown = _flown_plan(polyline, joins, inflated, drone, settings, fence_box)
+    for _ in range(3):
+        # Each corner at one speed over its window, as the envelope measured it.
+        if flown is None:
+            break
+        window = goal_window_m(settings.cruise_speed_m_s) / grid.resolution_m
+        split, origin = steady_corner_splits(polyline, flown.segment_speed_m_s, window)
+        if len(split) == len(polyline):
+            break
+        where = {int(o): i for i, o in enumerate(origin) if o >= 0}
+        polyline, joins = split, [where[j] for j in joins]
+        flown = _flown_plan(polyline, joins, inflated, drone, settings, fence_box)
+    lat, lon = georef.cell_to_geodetic(polyline)
+    slack = corner_slack_m(inflated, polyline, drone.radius_m, fence_box)
     if flown is None and settings.envelope == "auto":
         notes.append(
             f"WARNING no tracking envelope is measured for {settings.firmware} "

@@ -42,6 +42,7 @@ __all__ = [
     "plan_flown",
     "route_tail",
     "split_tight_segments",
+    "steady_corner_splits",
     "turn_angles_deg",
 ]
 
@@ -161,6 +162,41 @@ def _deviation(envelope: TrackingEnvelope, speed: float, turn: float, radius: fl
         ).worst_m
     except MissionValueError:
         return math.inf
+
+
+def steady_corner_splits(
+    points_xy: np.ndarray, segment_speed_m_s: np.ndarray, window_cells: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Collinear waypoints that keep each corner's speed over its window.
+
+    The envelope measures a corner flown at one speed on both legs. Where `plan_flown` gave
+    the two legs of a corner different speeds (a ``DO_CHANGE_SPEED`` at the corner), the
+    slower leg is split `window_cells` from the corner: the corner is then flown at the faster
+    speed over its whole window, and the speed changes on the straight line after (or
+    before) it. (Seen on PX4 1.15.2 SIH: a 28-degree corner at 2 m/s whose next leg slowed to
+    1 m/s at the corner carried 1.1-1.3 m to the outside 9-14 m into the next leg in 3 of 6
+    flights, more than the 1.14 m the constant-speed corners bound.) Returns the polyline and,
+    per vertex, the index of the original vertex (-1: inserted).
+    """
+    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    seg = np.asarray(segment_speed_m_s, dtype=np.float64)
+    turns = turn_angles_deg(p)
+    out, origin = [p[0]], [0]
+    for j in range(len(p) - 1):
+        a, b = p[j], p[j + 1]
+        length = float(np.hypot(*(b - a)))
+        cuts = []
+        if length > window_cells + 1.0:
+            if j > 0 and turns[j] >= _COLLINEAR_DEG and seg[j] < seg[j - 1] - 1e-9:
+                cuts.append(window_cells / length)
+            if j + 1 < len(p) - 1 and turns[j + 1] >= _COLLINEAR_DEG and seg[j] < seg[j + 1] - 1e-9:
+                cuts.append(1.0 - window_cells / length)
+        for t in sorted(set(cuts)):
+            out.append(a + t * (b - a))
+            origin.append(-1)
+        out.append(b)
+        origin.append(j + 1)
+    return np.asarray(out), np.asarray(origin)
 
 
 def goal_window_m(cruise_speed_m_s: float) -> float:
