@@ -9,7 +9,10 @@ legs has clearance >= (the legs' clearance there) - d (clearance is 1-Lipschitz)
 - corner i keeps r when ``min clearance of the segments within reach of it - r >= deviation``;
   "within reach" is every segment that starts or ends within `window_m` (half a measured leg,
   where the envelope's carried offset was measured) of the corner, along the route;
-- segment j keeps r when ``its clearance - r >= cross-track error at its speed``.
+- segment j keeps r when ``its clearance - r >= cross-track error at its speed``;
+- the goal keeps r when the segments within reach of it leave the deviation of a stop there
+  (the vehicle brakes to the goal and lands: measured as a stop at a corner, the worst over
+  the measured turns) at the speed it arrives with; the last leg is slowed until it does.
 
 `plan_flown` chooses, per corner, the fastest measured speed (not above the cruise speed) and
 the acceptance radius that keep this; where no speed does while flying through, a stop at the
@@ -35,8 +38,11 @@ from missions.errors import MissionValueError
 __all__ = [
     "FlownClearanceError",
     "FlownPlan",
+    "goal_window_m",
     "plan_flown",
+    "route_tail",
     "split_tight_segments",
+    "steady_corner_splits",
     "turn_angles_deg",
 ]
 
@@ -158,6 +164,71 @@ def _deviation(envelope: TrackingEnvelope, speed: float, turn: float, radius: fl
         return math.inf
 
 
+def steady_corner_splits(
+    points_xy: np.ndarray, segment_speed_m_s: np.ndarray, window_cells: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Collinear waypoints that keep each corner's speed over its window.
+
+    The envelope measures a corner flown at one speed on both legs. Where `plan_flown` gave
+    the two legs of a corner different speeds (a ``DO_CHANGE_SPEED`` at the corner), the
+    slower leg is split `window_cells` from the corner: the corner is then flown at the faster
+    speed over its whole window, and the speed changes on the straight line after (or
+    before) it. (Seen on PX4 1.15.2 SIH: a 28-degree corner at 2 m/s whose next leg slowed to
+    1 m/s at the corner carried 1.1-1.3 m to the outside 9-14 m into the next leg in 3 of 6
+    flights, more than the 1.14 m the constant-speed corners bound.) Returns the polyline and,
+    per vertex, the index of the original vertex (-1: inserted).
+    """
+    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    seg = np.asarray(segment_speed_m_s, dtype=np.float64)
+    turns = turn_angles_deg(p)
+    out, origin = [p[0]], [0]
+    for j in range(len(p) - 1):
+        a, b = p[j], p[j + 1]
+        length = float(np.hypot(*(b - a)))
+        cuts = []
+        if length > window_cells + 1.0:
+            if j > 0 and turns[j] >= _COLLINEAR_DEG and seg[j] < seg[j - 1] - 1e-9:
+                cuts.append(window_cells / length)
+            if j + 1 < len(p) - 1 and turns[j + 1] >= _COLLINEAR_DEG and seg[j] < seg[j + 1] - 1e-9:
+                cuts.append(1.0 - window_cells / length)
+        for t in sorted(set(cuts)):
+            out.append(a + t * (b - a))
+            origin.append(-1)
+        out.append(b)
+        origin.append(j + 1)
+    return np.asarray(out), np.asarray(origin)
+
+
+def goal_window_m(cruise_speed_m_s: float) -> float:
+    """How much of the route before the goal the vehicle's stop there is measured over (the
+    corners' window: half a measured leg)."""
+    return max(6.0, 2.0 * cruise_speed_m_s)
+
+
+def route_tail(points_xy: np.ndarray, length_cells: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The segments (a, b) of the polyline's last `length_cells` (the first one clipped)."""
+    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    out = []
+    left = length_cells
+    for j in range(len(p) - 1, 0, -1):
+        a, b = p[j - 1], p[j]
+        length = float(np.hypot(*(b - a)))
+        if length >= left:
+            out.append((b + (a - b) * (left / length if length > 0 else 0.0), b))
+            break
+        out.append((a, b))
+        left -= length
+    return out
+
+
+def _stop_deviation(envelope: TrackingEnvelope, speed: float, radius: float) -> float:
+    """The worst deviation of a stop at a waypoint flown at `speed` (any measured turn): how
+    far the vehicle strays braking to the goal and holding there. Infinite where no stop was
+    measured at that speed and radius."""
+    turns = sorted({k[1] for k in envelope._hold})
+    return max((_deviation(envelope, speed, t, radius, True) for t in turns), default=math.inf)
+
+
 def _window_segments(lengths_m: np.ndarray, corner: int, window_m: float) -> list[int]:
     """Segments that start or end within `window_m` along the route of vertex `corner`."""
     cum = np.concatenate([[0.0], np.cumsum(lengths_m)])
@@ -181,6 +252,7 @@ def plan_flown(
     single_radius: bool = False,
     stops: np.ndarray | None = None,
     segment_fence_m: np.ndarray | None = None,
+    goal_window_slack_m: float | None = None,
 ) -> FlownPlan:
     """Choose speeds, radii and stops for the polyline `points_xy` (cells).
 
@@ -195,6 +267,9 @@ def plan_flown(
     segment_fence_m : ndarray (N-1,), optional
         Distance of each segment from an inclusion fence (the centre must stay inside it):
         a limit on the slack like ``clearance - r``.
+    goal_window_slack_m : float, optional
+        ``clearance - r`` (and the fence limit) of the route's last `window` metres only, where
+        the vehicle brakes to the goal; default: the whole segments that reach into it.
 
     Raises
     ------
@@ -322,6 +397,28 @@ def plan_flown(
                     )  # fmt: skip
                 corner_speed[i], radius[i], hold[i], deviation[i] = choice
             radius[n - 1] = radius_set[0] if single_radius else min(radius_set)
+            if envelope._hold:
+                # The goal: the vehicle brakes to a stop over it and lands there (measured as
+                # a stop at a corner, `hold_corners`): the fastest arrival whose stop fits.
+                window = goal_window_m(cruise_speed_m_s)
+                if goal_window_slack_m is not None:
+                    slack = float(goal_window_slack_m)
+                else:
+                    slack = float(slack_seg[_window_segments(lengths, n - 1, window)].min())
+                window_slack[n - 1] = slack
+                fits = [(s, _stop_deviation(envelope, s, radius[n - 1]))
+                        for s in sorted(speeds, reverse=True)]  # fmt: skip
+                fit = next(((s, d) for s, d in fits if d <= slack + 1e-9), None)
+                if fit is None:
+                    need, at_speed = min((d, s) for s, d in fits)
+                    raise FlownClearanceError(
+                        f"the goal at cell ({p[-1][0]:g}, {p[-1][1]:g}): clearance leaves "
+                        f"{slack:.3f} m over the drone radius {radius_m:g} m, but "
+                        f"{envelope.firmware_version} strays {need:.3f} m stopping there even "
+                        f"at {at_speed:g} m/s (short by {need - slack:.3f} m)",
+                        where="the goal", shortfall_m=need - slack,
+                    )  # fmt: skip
+                corner_speed[n - 1], deviation[n - 1] = fit
             failure = None
             break
         except FlownClearanceError as exc:
@@ -367,6 +464,18 @@ def plan_flown(
     # limits may have lowered below the corner's own choice. The measurement there (the next
     # measured speed at or above) must exist for the chosen radius and fit the slack; else
     # another measured radius, or a stop, at that speed.
+    if math.isfinite(window_slack[n - 1]):
+        # The goal as flown: at its leg's final speed.
+        v, slack = float(seg[n - 2]), float(window_slack[n - 1])
+        deviation[n - 1] = _stop_deviation(envelope, v, radius[n - 1])
+        if deviation[n - 1] > slack + 1e-9:
+            raise FlownClearanceError(
+                f"the goal at cell ({p[-1][0]:g}, {p[-1][1]:g}): flown at {v:g} m/s, "
+                f"clearance leaves {slack:.3f} m over the drone radius {radius_m:g} m, but "
+                f"{envelope.firmware_version} strays {deviation[n - 1]:.3f} m stopping there "
+                f"(short by {deviation[n - 1] - slack:.3f} m)",
+                where="the goal", shortfall_m=float(deviation[n - 1] - slack),
+            )  # fmt: skip
     for i in range(1, n - 1):
         if not math.isfinite(window_slack[i]):
             continue
@@ -392,9 +501,9 @@ def plan_flown(
     # Worst case: corners over their window, legs by their own cross-track error.
     worst = math.inf
     at: tuple[float, float] = (float(p[0][0]), float(p[0][1]))
-    for i in range(1, n - 1):
+    for i in range(1, n):
         if not math.isfinite(window_slack[i]):
-            continue  # collinear: its legs count below
+            continue  # collinear (or the goal without a measured stop): its legs count below
         value = window_slack[i] + radius_m - deviation[i]
         if value < worst:
             worst, at = value, (float(p[i][0]), float(p[i][1]))
