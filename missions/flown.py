@@ -406,11 +406,11 @@ def plan_flown(
                 else:
                     slack = float(slack_seg[_window_segments(lengths, n - 1, window)].min())
                 window_slack[n - 1] = slack
-                fits = [(s, _stop_deviation(envelope, s, radius[n - 1]))
-                        for s in sorted(speeds, reverse=True)]  # fmt: skip
-                fit = next(((s, d) for s, d in fits if d <= slack + 1e-9), None)
-                if fit is None:
-                    need, at_speed = min((d, s) for s, d in fits)
+                goal_stops = [(s, _stop_deviation(envelope, s, radius[n - 1]))
+                              for s in sorted(speeds, reverse=True)]  # fmt: skip
+                goal_stop = next(((s, d) for s, d in goal_stops if d <= slack + 1e-9), None)
+                if goal_stop is None:
+                    need, at_speed = min((d, s) for s, d in goal_stops)
                     raise FlownClearanceError(
                         f"the goal at cell ({p[-1][0]:g}, {p[-1][1]:g}): clearance leaves "
                         f"{slack:.3f} m over the drone radius {radius_m:g} m, but "
@@ -418,7 +418,7 @@ def plan_flown(
                         f"at {at_speed:g} m/s (short by {need - slack:.3f} m)",
                         where="the goal", shortfall_m=need - slack,
                     )  # fmt: skip
-                corner_speed[n - 1], deviation[n - 1] = fit
+                corner_speed[n - 1], deviation[n - 1] = goal_stop
             failure = None
             break
         except FlownClearanceError as exc:
