@@ -321,3 +321,35 @@ def test_the_three_goal_warehouse_is_refused_with_exit_3_and_one_line(capsys, tm
     # from a straight leg (the 99.5 % bound at 2 m/s).
     assert err.startswith("error: leg 1 from cell (4, 20)") and "short by" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_a_corner_keeps_one_speed_over_its_window():
+    # The envelope measures corners flown at one speed on both legs: where the next leg is
+    # slower, it is split a window after the corner (speed changes on the straight).
+    from missions.flown import steady_corner_splits
+
+    points = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 30.0], [40.0, 30.0]])
+    split, origin = steady_corner_splits(points, np.array([2.0, 1.0, 1.0]), window_cells=12.0)
+    # Leg 2 (slower than leg 1) is split 12 cells after corner 1; leg 3 keeps leg 2's speed.
+    assert split.tolist() == [[0, 0], [20, 0], [20, 12], [20, 30], [40, 30]]
+    assert origin.tolist() == [0, 1, -1, 2, 3]
+    # A slower leg before a faster one is split a window before the corner; equal speeds and
+    # legs shorter than the window are left alone.
+    split, _ = steady_corner_splits(points, np.array([1.0, 2.0, 2.0]), window_cells=12.0)
+    assert split.tolist() == [[0, 0], [8, 0], [20, 0], [20, 30], [40, 30]]
+    assert len(steady_corner_splits(points, np.array([1.0, 1.0, 1.0]), 12.0)[0]) == 4
+    assert len(steady_corner_splits(points, np.array([2.0, 1.0, 1.0]), 40.0)[0]) == 4
+
+
+def test_the_default_demo_changes_speed_on_a_straight_after_its_corner():
+    from missionctl.pipeline import plan_scenario
+    from missions import load_scenario
+
+    flown = plan_scenario(load_scenario(REPO / "sim_configs/warehouse_wide.yaml"), None,
+                          figure=False).flown  # fmt: skip
+    turns = turn_angles_deg(flown.points_xy)
+    speeds = flown.segment_speed_m_s
+    for i in range(1, len(turns) - 1):
+        if turns[i] >= 1.0:  # a real corner: the same speed on both sides
+            assert speeds[i - 1] == speeds[i], (i, speeds)
+    assert len(set(speeds.tolist())) > 1  # it does slow down (for the goal), on a straight
