@@ -27,6 +27,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from planner.errors import PlannerTypeError
+
 __all__ = ["DISABLE_ENV", "kernels", "namespace", "status", "uses_aot"]
 
 DISABLE_ENV = "JPS_PLANNER_NO_AOT"
@@ -131,8 +133,8 @@ def _guarded(dispatcher, compiled: list[tuple[tuple, Callable]]) -> Callable:
     names = [p.name for p in params]
     for args, _ in compiled:
         if len(args) != len(names):
-            raise TypeError(f"{dispatcher.__name__}: {len(args)} types for {len(names)} "
-                            "parameters")
+            raise PlannerTypeError(f"{dispatcher.__name__}: {len(args)} types for {len(names)} "
+                                   "parameters (planner/_aot_spec.py is out of date)")
     seen: dict[bytes, Callable] = {}
 
     def decide(key: bytes, values: tuple) -> Callable:
