@@ -304,9 +304,10 @@ def fly_uploaded_mission(
     finished = False
     deadline = started + flight_timeout_s
     climbed = False
+    half_takeoff_m = 0.5 * _takeoff_alt_m(mission)
     while clock() < deadline:
         flight.pump(0.2)
-        climbed = climbed or flight.relative_alt_m >= 0.5 * _takeoff_alt_m(mission)
+        climbed = climbed or flight.relative_alt_m >= half_takeoff_m
         if not climbed and clock() - started > takeoff_timeout_s:
             return ExternalFlight(
                 trajectory=_trajectory(flight.samples), reached=tuple(flight.reached),

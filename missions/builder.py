@@ -287,11 +287,9 @@ def build_mission_flown(
     polyline, joins = _join(paths)
     if settings.envelope == "auto" and envelope_path(settings.firmware) is not None:
         polyline, joins = _split_tight(polyline, joins, inflated, drone, settings)
-    lat, lon = georef.cell_to_geodetic(polyline)
     # A boundary fence is an obstacle for the vehicle's centre: corners near the map edge
     # must not be cut across it.
     fence_box = (grid.width, grid.height) if settings.fence != "none" else None
-    slack = corner_slack_m(inflated, polyline, drone.radius_m, fence_box)
     notes: list[str] = []
 
     flown = _flown_plan(polyline, joins, inflated, drone, settings, fence_box)
@@ -421,6 +419,15 @@ def build_mission_flown(
     return mission.for_firmware(settings.firmware), flown
 
 
+def _fence_distance_m(points, box: tuple[int, int], resolution_m: float) -> np.ndarray:
+    """Distance of each point (cells) from the edge of the map rectangle ``box`` (width,
+    height), metres: how far the centre is inside the inclusion fence."""
+    width, height = box
+    x, y = points[:, 0], points[:, 1]
+    edge = np.minimum(np.minimum(x + 0.5, width - 0.5 - x), np.minimum(y + 0.5, height - 0.5 - y))
+    return edge * resolution_m
+
+
 def _split_tight(polyline, joins, inflated, drone, settings):
     """Approach / exit waypoints around tight places on straight segments (`missions.flown`)."""
     envelope = load_envelope(settings.firmware)
@@ -430,10 +437,8 @@ def _split_tight(polyline, joins, inflated, drone, settings):
     def slack(points):
         value = point_clearance_m(inflated, points) - drone.radius_m
         if fence:
-            x, y = points[:, 0], points[:, 1]
-            edge = np.minimum(np.minimum(x + 0.5, grid.width - 0.5 - x),
-                              np.minimum(y + 0.5, grid.height - 0.5 - y))  # fmt: skip
-            value = np.minimum(value, edge * grid.resolution_m)
+            box = (grid.width, grid.height)
+            value = np.minimum(value, _fence_distance_m(points, box, grid.resolution_m))
         return value
 
     new, origin = split_tight_segments(
@@ -459,10 +464,7 @@ def _flown_plan(polyline, joins, inflated, drone, settings, fence_box) -> FlownP
     if fence_box is not None:
         # The centre stays inside the map rectangle (the inclusion fence): linear along a
         # segment, so its ends bound it.
-        width, height = fence_box
-        x, y = polyline[:, 0], polyline[:, 1]
-        edge = np.minimum(np.minimum(x + 0.5, width - 0.5 - x),
-                          np.minimum(y + 0.5, height - 0.5 - y)) * res  # fmt: skip
+        edge = _fence_distance_m(polyline, fence_box, res)
         fence_m = np.minimum(edge[:-1], edge[1:])
     stops = np.zeros(len(polyline), dtype=bool)
     if settings.hold_s > 0:
@@ -472,12 +474,8 @@ def _flown_plan(polyline, joins, inflated, drone, settings, fence_box) -> FlownP
     tail = route_tail(polyline, goal_window_m(settings.cruise_speed_m_s) / res)
     goal_slack = min(segment_clearance_m(inflated, a, b) for a, b in tail) - drone.radius_m
     if fence_box is not None:
-        width, height = fence_box
         ends = np.array([p for seg in tail for p in seg])
-        ex, ey = ends[:, 0], ends[:, 1]
-        edge = np.minimum(np.minimum(ex + 0.5, width - 0.5 - ex),
-                          np.minimum(ey + 0.5, height - 0.5 - ey)) * res  # fmt: skip
-        goal_slack = min(goal_slack, float(edge.min()))
+        goal_slack = min(goal_slack, float(_fence_distance_m(ends, fence_box, res).min()))
     return plan_flown(
         polyline, clear, resolution_m=res, radius_m=drone.radius_m,
         cruise_speed_m_s=settings.cruise_speed_m_s, envelope=envelope,

@@ -200,8 +200,8 @@ def steady_corner_splits(
 
 
 def goal_window_m(cruise_speed_m_s: float) -> float:
-    """How much of the route before the goal the vehicle's stop there is measured over (the
-    corners' window: half a measured leg)."""
+    """How far along the route a corner's (or the goal's stop's) deviation reaches: half a
+    measured leg (6 m), or 2 s at cruise speed."""
     return max(6.0, 2.0 * cruise_speed_m_s)
 
 
@@ -367,7 +367,7 @@ def plan_flown(
                     # both sides, each leg limited by its own cross-track error.
                     corner_speed[i], radius[i] = np.inf, radius_set[0]
                     continue
-                window = max(6.0, 2.0 * cruise_speed_m_s)
+                window = goal_window_m(cruise_speed_m_s)
                 near = _window_segments(lengths, i, window)
                 slack = float(slack_seg[near].min())
                 window_slack[i] = slack

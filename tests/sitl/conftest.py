@@ -8,6 +8,7 @@ its PID at teardown). ``SITL_TRANSCRIPTS=DIR`` keeps every recorded session as
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import sys
 import time
@@ -120,7 +121,7 @@ def sitl(firmware, tmp_path, request):
     record_dir = os.environ.get("SITL_TRANSCRIPTS")
     if record_dir:
         Path(record_dir).mkdir(parents=True, exist_ok=True)
-    runs = iter(range(1, 100))
+    runs = itertools.count(1)
     if firmware == "px4":
         marker = request.node.get_closest_marker("px4_speed_factor")
 
